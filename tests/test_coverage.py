@@ -1,0 +1,124 @@
+"""Coverage model against direct recomputation and hand-computed perimeters."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import trimesh
+
+from viewplan import coverage as cov
+from viewplan import mesh as vm
+
+
+def one_triangle():
+    return vm.from_arrays([[0, 0, 0], [3, 0, 0], [0, 4, 0]], [[0, 1, 2]])
+
+
+def test_perimeter_of_one_triangle():
+    m = one_triangle()
+    assert cov.boundary_length(m, np.array([True])) == pytest.approx(12.0)
+    assert cov.area(m, np.array([True])) == pytest.approx(6.0)
+
+
+def test_perimeter_of_two_triangles_sharing_an_edge():
+    m = vm.from_arrays([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+    both = np.array([True, True])
+    assert cov.boundary_length(m, both) == pytest.approx(4.0)  # the diagonal is interior
+    assert cov.boundary_length(m, np.array([True, False])) == pytest.approx(2 + np.sqrt(2))
+
+
+def test_closed_mesh_fully_covered_has_no_boundary():
+    m = vm.builtin("sphere")
+    assert cov.boundary_length(m, np.ones(m.n_faces, bool)) == 0.0
+    assert np.isinf(cov.score(cov.area(m, np.ones(m.n_faces, bool)), 0.0, 1.0))
+
+
+def test_non_manifold_edge_is_boundary_until_all_sides_covered():
+    # three triangles on one edge (0, 1)
+    m = vm.from_arrays([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], [[0, 1, 2], [0, 1, 3], [0, 1, 4]])
+    shared = np.flatnonzero((m.edges == [0, 1]).all(axis=1))[0]
+    assert m.edge_face_count[shared] == 3
+    assert cov.boundary_edges(m, np.array([True, True, False]))[shared]
+    assert not cov.boundary_edges(m, np.array([True, True, True]))[shared]
+
+
+def test_degenerate_faces_never_count():
+    m = vm.from_arrays([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0]], [[0, 1, 2], [0, 1, 3]])
+    assert m.degenerate.tolist() == [False, True]
+    assert cov.area(m, np.array([True, True])) == pytest.approx(0.5)
+    assert m.face_edges[1].tolist() == [-1, -1, -1]
+
+
+def random_submesh_pairs(seed, n=20):
+    rng = np.random.default_rng(seed)
+    m = vm.from_trimesh(trimesh.creation.icosphere(subdivisions=2))
+    for _ in range(n):
+        yield m, rng.random(m.n_faces) < rng.random(), rng.random(m.n_faces) < rng.random()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_union_rule_of_remark1_matches_recomputation(seed):
+    for m, x1, x2 in random_submesh_pairs(seed):
+        assert np.array_equal(cov.union_boundary(m, x1, x2), cov.boundary_edges(m, x1 | x2))
+
+
+def test_eq4_as_printed_fails_on_a_split_seam():
+    """Why union_boundary corrects eq. 4: two faces split between the parts."""
+    m = vm.from_arrays([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+    x1, x2 = np.array([True, False]), np.array([False, True])
+    bd1, bd2 = cov.boundary_edges(m, x1), cov.boundary_edges(m, x2)
+    ed1, ed2 = cov.edge_covered_counts(m, x1) > 0, cov.edge_covered_counts(m, x2) > 0
+    printed = (bd1 & ~ed2) | (bd2 & ~ed1) | (bd1 & bd2)
+    truth = cov.boundary_edges(m, x1 | x2)
+    assert printed.sum() == truth.sum() + 1
+    assert np.array_equal(cov.union_boundary(m, x1, x2), truth)
+
+
+def random_instance(seed, views=12):
+    rng = np.random.default_rng(seed)
+    m = vm.from_trimesh(trimesh.creation.icosphere(subdivisions=2))
+    seen = np.zeros((views, m.n_faces), bool)
+    centers = m.face_centers
+    for v in range(views):
+        d = rng.normal(size=3)
+        seen[v] = centers @ (d / np.linalg.norm(d)) > rng.uniform(0.2, 0.7)
+    return cov.Instance(m, sp.csr_matrix(seen)), seen
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_incremental_state_matches_scratch(seed):
+    inst, seen = random_instance(seed)
+    m = inst.mesh
+    state = inst.state()
+    order = np.random.default_rng(seed).permutation(inst.n_views)[:6]
+    for view in order:
+        for v in range(inst.n_views):
+            union = state.covered | seen[v]
+            assert state.area + state.gain[v] == pytest.approx(cov.area(m, union), abs=1e-9)
+            assert state.length + state.delta_length[v] == pytest.approx(cov.boundary_length(m, union), abs=1e-9)
+            assert state.overlap[v] == np.sum(state.covered & seen[v])
+        state.add(view)
+        assert state.length == pytest.approx(cov.boundary_length(m, state.covered), abs=1e-9)
+        assert state.area == pytest.approx(cov.area(m, state.covered), abs=1e-9)
+
+
+def test_union_scores_follow_eq3():
+    inst, seen = random_instance(5)
+    state = inst.state()
+    state.add(0)
+    for lam in (0.0, 0.5, 1.0):
+        s = state.union_scores(lam)
+        for v in range(inst.n_views):
+            union = state.covered | seen[v]
+            expected = cov.area(inst.mesh, union) / cov.boundary_length(inst.mesh, union) ** lam
+            assert s[v] == pytest.approx(expected, rel=1e-9)
+
+
+def test_union_rule_on_an_open_mesh_with_border_edges():
+    rng = np.random.default_rng(7)
+    grid = trimesh.creation.box().subdivide().subdivide()
+    keep = grid.triangles_center[:, 2] < 0.4  # an open box: border edges around the rim
+    m = vm.from_arrays(grid.vertices, grid.faces[keep])
+    assert (m.edge_face_count == 1).any()
+    for _ in range(20):
+        x1, x2 = rng.random(m.n_faces) < 0.4, rng.random(m.n_faces) < 0.4
+        assert np.array_equal(cov.union_boundary(m, x1, x2), cov.boundary_edges(m, x1 | x2))

@@ -1,0 +1,274 @@
+"""Pinhole camera sets: arrays, deterministic generators, JSON I/O, GL matrices.
+
+A camera is position, forward, up, vertical field of view, znear and zfar; all cameras of
+one set share the image size (one renderer). Pixel centres sit at +0.5, the principal point
+at the image centre, pixels are square.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .errors import CameraError
+from .mesh import Mesh
+
+DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_YFOV_DEG = 640, 480, 60.0
+MAX_CAMERAS = 100_000
+MAX_IMAGE_SIDE = 8192
+
+
+@dataclass(frozen=True, eq=False)
+class Cameras:
+    """A set of V pinhole cameras sharing one image size.
+
+    Parameters
+    ----------
+    position, forward, up : (V, 3) float64
+        ``forward`` and ``up`` are unit vectors, ``up`` orthogonal to ``forward``.
+    yfov, znear, zfar : (V,) float64
+        Vertical field of view in radians; clip distances.
+    width, height : int
+    """
+
+    position: np.ndarray
+    forward: np.ndarray
+    up: np.ndarray
+    yfov: np.ndarray
+    znear: np.ndarray
+    zfar: np.ndarray
+    width: int
+    height: int
+
+    def __len__(self) -> int:
+        return len(self.position)
+
+    @cached_property
+    def hash(self) -> str:
+        h = hashlib.sha256(f"{self.width}x{self.height}".encode())
+        for a in (self.position, self.forward, self.up, self.yfov, self.znear, self.zfar):
+            h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+        return h.hexdigest()
+
+    def rotation(self, i: int) -> np.ndarray:
+        """(3, 3) camera-to-world rotation; columns right, up, backward (OpenGL convention)."""
+        f, u = self.forward[i], self.up[i]
+        right = np.cross(f, u)
+        return np.stack([right, u, -f], axis=1)
+
+    def view_matrix(self, i: int) -> np.ndarray:
+        """(4, 4) world-to-camera matrix."""
+        r = self.rotation(i)
+        m = np.eye(4)
+        m[:3, :3] = r.T
+        m[:3, 3] = -r.T @ self.position[i]
+        return m
+
+    def projection_matrix(self, i: int) -> np.ndarray:
+        """(4, 4) OpenGL perspective matrix, principal point at the image centre."""
+        t = 1.0 / np.tan(0.5 * self.yfov[i])
+        n, f = self.znear[i], self.zfar[i]
+        p = np.zeros((4, 4))
+        p[0, 0] = t * self.height / self.width
+        p[1, 1] = t
+        p[2, 2] = (f + n) / (n - f)
+        p[2, 3] = 2.0 * f * n / (n - f)
+        p[3, 2] = -1.0
+        return p
+
+    def pixel_rays(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Rays through pixel centres, row 0 at the top.
+
+        Returns
+        -------
+        origin : (3,) float64
+        directions : (H * W, 3) float64, unit length, row-major over (row, column)
+        """
+        w, h = self.width, self.height
+        t = np.tan(0.5 * self.yfov[i])
+        x = ((np.arange(w) + 0.5) / w * 2.0 - 1.0) * t * w / h
+        y = (1.0 - (np.arange(h) + 0.5) / h * 2.0) * t
+        xx, yy = np.meshgrid(x, y)
+        d = np.stack([xx.ravel(), yy.ravel(), -np.ones(w * h)], axis=1) @ self.rotation(i).T
+        return self.position[i], d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    def subset(self, index) -> Cameras:
+        index = np.asarray(index, dtype=np.int64)
+        return Cameras(
+            self.position[index], self.forward[index], self.up[index], self.yfov[index],
+            self.znear[index], self.zfar[index], self.width, self.height,
+        )
+
+
+def make(position, forward, up=None, yfov=np.radians(DEFAULT_YFOV_DEG), znear=None, zfar=None,
+         width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT) -> Cameras:
+    """Validate arrays and build :class:`Cameras`; ``up`` is orthogonalised against ``forward``.
+
+    Raises
+    ------
+    CameraError
+        Empty set, wrong shapes, non-finite values, zero directions, bad fov/clip/image size.
+    """
+    try:
+        pos = np.atleast_2d(np.asarray(position, dtype=np.float64))
+        fwd = np.atleast_2d(np.asarray(forward, dtype=np.float64))
+    except (TypeError, ValueError) as exc:
+        raise CameraError(f"positions/directions are not numeric ({exc})") from None
+    n = len(pos)
+    if pos.size == 0 or n == 0:
+        raise CameraError("the camera set is empty")
+    if n > MAX_CAMERAS:
+        raise CameraError(f"{n} cameras exceeds the limit of {MAX_CAMERAS}")
+    if pos.shape != (n, 3) or fwd.shape != (n, 3):
+        raise CameraError(f"position and forward must be (V, 3), got {pos.shape} and {fwd.shape}")
+    if not (isinstance(width, (int, np.integer)) and isinstance(height, (int, np.integer))) or not (
+        1 <= width <= MAX_IMAGE_SIDE and 1 <= height <= MAX_IMAGE_SIDE
+    ):
+        raise CameraError(f"image size must be integers in [1, {MAX_IMAGE_SIDE}], got {width}x{height}", "width")
+    yf = np.broadcast_to(np.asarray(yfov, dtype=np.float64), (n,)).copy()
+    if not np.all(np.isfinite(yf)) or np.any((yf <= 0) | (yf >= np.pi)):
+        raise CameraError("yfov must lie strictly between 0 and 180 degrees", "yfov")
+    for name, a in (("position", pos), ("forward", fwd)):
+        if not np.isfinite(a).all():
+            raise CameraError(f"camera {name} has non-finite values", f"cameras.{name}")
+    norm = np.linalg.norm(fwd, axis=1, keepdims=True)
+    if np.any(norm == 0):
+        raise CameraError("a camera has a zero forward direction", "cameras.forward")
+    fwd = fwd / norm
+    u = _default_up(fwd) if up is None else np.atleast_2d(np.asarray(up, dtype=np.float64))
+    if u.shape != (n, 3) or not np.isfinite(u).all():
+        raise CameraError("up must be finite (V, 3)", "cameras.up")
+    u = u - np.sum(u * fwd, axis=1, keepdims=True) * fwd
+    un = np.linalg.norm(u, axis=1, keepdims=True)
+    if np.any(un < 1e-9):
+        raise CameraError("a camera's up is parallel to its forward direction", "cameras.up")
+    zn = np.broadcast_to(np.asarray(1e-2 if znear is None else znear, dtype=np.float64), (n,)).copy()
+    zf = np.broadcast_to(np.asarray(1e3 if zfar is None else zfar, dtype=np.float64), (n,)).copy()
+    if not (np.isfinite(zn).all() and np.isfinite(zf).all()) or np.any(zn <= 0) or np.any(zf <= zn):
+        raise CameraError("need 0 < znear < zfar", "znear")
+    return Cameras(pos, fwd, u / un, yf, zn, zf, int(width), int(height))
+
+
+def _default_up(forward: np.ndarray) -> np.ndarray:
+    """World +z, or +y where the view is (nearly) vertical."""
+    up = np.tile([0.0, 0.0, 1.0], (len(forward), 1))
+    vertical = np.abs(forward[:, 2]) > 0.99
+    up[vertical] = (0.0, 1.0, 0.0)
+    return up
+
+
+def fibonacci_sphere(n: int) -> np.ndarray:
+    """(n, 3) evenly spread unit vectors (golden-angle spiral), deterministic."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(np.clip(1.0 - z * z, 0.0, None))
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def generate(spec: str, mesh: Mesh, width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT,
+             yfov_deg: float = DEFAULT_YFOV_DEG) -> Cameras:
+    """Candidate cameras from a spec: ``sphere:N``, ``hemisphere:N``, ``surface:N`` or a JSON path.
+
+    ``sphere``/``hemisphere`` place cameras on a sphere around the bounding sphere (the
+    hemisphere is the +z half, for terrain) at the distance where the object fills the
+    view, looking at its centre. ``surface`` stands off along the normals of N area-weighted
+    sampled faces (seed 0) and looks back at them; normals are flipped to point away from
+    the mesh centre, since real meshes have unreliable winding.
+    """
+    kind, _, count = spec.partition(":")
+    if kind not in ("sphere", "hemisphere", "surface"):
+        if Path(spec).suffix.lower() == ".json":
+            return load_json(spec)
+        raise CameraError(f"unknown camera spec {spec!r}; use sphere:N, hemisphere:N, surface:N or FILE.json")
+    try:
+        n = int(count)
+    except ValueError:
+        raise CameraError(f"camera count in {spec!r} must be an integer") from None
+    if not 1 <= n <= MAX_CAMERAS:
+        raise CameraError(f"camera count must be in [1, {MAX_CAMERAS}], got {n}")
+    yfov = np.radians(yfov_deg)
+    if not 0 < yfov < np.pi:
+        raise CameraError("yfov must lie strictly between 0 and 180 degrees", "yfov")
+    center, radius = mesh.bounding_sphere
+    radius = max(radius, 1e-9)
+    if kind == "surface":
+        rng = np.random.default_rng(0)
+        areas = np.where(mesh.degenerate, 0.0, mesh.face_areas)
+        faces = rng.choice(mesh.n_faces, size=n, p=areas / areas.sum())
+        normal = mesh.face_normals[faces]
+        outward = np.sum((mesh.face_centers[faces] - center) * normal, axis=1) < 0
+        normal[outward] *= -1.0
+        standoff = 0.5 * radius
+        pos = mesh.face_centers[faces] + standoff * normal
+        return make(pos, -normal, yfov=yfov, znear=1e-3 * radius, zfar=standoff + 2.5 * radius,
+                    width=width, height=height)
+    dirs = fibonacci_sphere(2 * n if kind == "hemisphere" else n)
+    if kind == "hemisphere":
+        dirs = dirs[dirs[:, 2] > 0][:n]
+    fov = min(yfov, 2.0 * np.arctan(np.tan(0.5 * yfov) * width / height))
+    dist = 1.05 * radius / np.sin(0.5 * fov)
+    return make(center + dist * dirs, -dirs, yfov=yfov, znear=max(dist - radius, 1e-3 * radius) * 0.5,
+                zfar=(dist + radius) * 1.01, width=width, height=height)
+
+
+def load_json(path) -> Cameras:
+    """Read user cameras (schema in docs/formats.md).
+
+    ``{"width": 640, "height": 480, "yfov_deg": 60, "cameras": [{"position": [x, y, z],
+    "look_at": [x, y, z] | "forward": [x, y, z], "up": [x, y, z], "yfov_deg": 60,
+    "znear": 0.01, "zfar": 1000}]}``; per-camera fields override the top-level ones.
+    """
+    try:
+        doc = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise CameraError(f"cannot read camera file {path}: {exc}") from None
+    return from_dict(doc)
+
+
+def from_dict(doc: dict) -> Cameras:
+    """Build cameras from the JSON schema of :func:`load_json`."""
+    if not isinstance(doc, dict) or not isinstance(doc.get("cameras"), list):
+        raise CameraError('camera JSON must be an object with a "cameras" list')
+    cams = doc["cameras"]
+    if not cams:
+        raise CameraError("the camera set is empty")
+    try:
+        pos = np.array([c["position"] for c in cams], dtype=np.float64)
+        fwd = np.array([
+            np.subtract(c["look_at"], c["position"]) if "look_at" in c else c["forward"] for c in cams
+        ], dtype=np.float64)
+        ups = [c.get("up") for c in cams]
+        up = None if all(u is None for u in ups) else np.array(
+            [u if u is not None else d for u, d in zip(ups, _default_up(fwd), strict=True)], dtype=np.float64)
+        yfov = np.radians([float(c.get("yfov_deg", doc.get("yfov_deg", DEFAULT_YFOV_DEG))) for c in cams])
+        znear = [float(c.get("znear", doc.get("znear", 1e-2))) for c in cams]
+        zfar = [float(c.get("zfar", doc.get("zfar", 1e3))) for c in cams]
+        width, height = int(doc.get("width", DEFAULT_WIDTH)), int(doc.get("height", DEFAULT_HEIGHT))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CameraError(f"bad camera entry: {exc!r}") from None
+    return make(pos, fwd, up, yfov, znear, zfar, width, height)
+
+
+def to_dict(cams: Cameras) -> dict:
+    """The JSON schema of :func:`load_json` (explicit forward and up)."""
+    return {
+        "width": cams.width,
+        "height": cams.height,
+        "cameras": [
+            {
+                "position": cams.position[i].tolist(),
+                "forward": cams.forward[i].tolist(),
+                "up": cams.up[i].tolist(),
+                "yfov_deg": float(np.degrees(cams.yfov[i])),
+                "znear": float(cams.znear[i]),
+                "zfar": float(cams.zfar[i]),
+            }
+            for i in range(len(cams))
+        ],
+    }

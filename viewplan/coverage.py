@@ -1,0 +1,234 @@
+"""Coverage model: covered area A(X), covered-boundary length L(X), the score f_λ (eq. 3),
+and an incremental cover state that scores every candidate's union with sparse algebra.
+
+Boundary rule. An edge with ``n`` incident (non-degenerate) faces of which ``c`` are covered
+lies on the boundary of the covered set when ``0 < c < n`` (some but not all sides covered:
+this covers manifold and non-manifold edges alike) or when ``n == c == 1`` (a covered
+border edge of an open mesh).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+
+from .mesh import Mesh
+
+
+def on_boundary(covered_count: np.ndarray, face_count: np.ndarray) -> np.ndarray:
+    """(E,) bool boundary indicator from covered and total incident-face counts."""
+    return (covered_count > 0) & ((covered_count < face_count) | (face_count == 1))
+
+
+def edge_covered_counts(mesh: Mesh, covered: np.ndarray) -> np.ndarray:
+    """(E,) int64 number of covered faces on each edge; ``covered`` is an (F,) bool mask."""
+    fe = mesh.face_edges[covered & ~mesh.degenerate].ravel()
+    return np.bincount(fe, minlength=len(mesh.edges))
+
+
+def boundary_edges(mesh: Mesh, covered: np.ndarray) -> np.ndarray:
+    """(E,) bool: bd(X) for the face set given as an (F,) bool mask."""
+    return on_boundary(edge_covered_counts(mesh, covered), mesh.edge_face_count)
+
+
+def area(mesh: Mesh, covered: np.ndarray) -> float:
+    """A(X): total area of the covered faces."""
+    return float(mesh.face_areas[covered & ~mesh.degenerate].sum())
+
+
+def boundary_length(mesh: Mesh, covered: np.ndarray) -> float:
+    """L(X): total length of bd(X)."""
+    return float(mesh.edge_lengths[boundary_edges(mesh, covered)].sum())
+
+
+def score(a, length, lam: float):
+    """f_λ = A / L^λ (eq. 3); a closed, fully covered surface (L = 0) scores +inf for λ > 0."""
+    a, length = np.asarray(a, dtype=np.float64), np.asarray(length, dtype=np.float64)
+    if lam == 0:
+        return a
+    with np.errstate(divide="ignore"):
+        return np.where(length > 0, a / np.power(np.maximum(length, 1e-300), lam), np.where(a > 0, np.inf, 0.0))
+
+
+def union_boundary(mesh: Mesh, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """bd(X1 ∪ X2) from the parts' boundaries, Remark 1 (eq. 4) with one correction.
+
+    Eq. 4 as printed keeps every edge of bd(X1) ∩ bd(X2); an edge whose covered sides are
+    split between the parts (X1 holds one face on it, X2 the other) is interior to the union,
+    so it is removed here. Without that term the rule overstates L on every such seam.
+    """
+    bd1, bd2 = boundary_edges(mesh, x1), boundary_edges(mesh, x2)
+    ed1, ed2 = edge_covered_counts(mesh, x1) > 0, edge_covered_counts(mesh, x2) > 0
+    union = (bd1 & ~ed2) | (bd2 & ~ed1) | (bd1 & bd2)  # eq. 4
+    n = mesh.edge_face_count
+    seam = (n > 1) & (edge_covered_counts(mesh, x1 | x2) >= n)
+    return union & ~seam
+
+
+@dataclass(eq=False)
+class Instance:
+    """Precomputed data of one planning problem: a mesh and the face sets of V candidates.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    seen : (V, F) sparse bool
+        Face sets of the candidate views (degenerate faces must be absent).
+    """
+
+    mesh: Mesh
+    seen: sp.csr_matrix
+
+    def __post_init__(self):
+        m = sp.csr_matrix(self.seen, dtype=bool)
+        m.eliminate_zeros()
+        m.sort_indices()
+        self.seen = m
+
+    @property
+    def n_views(self) -> int:
+        return self.seen.shape[0]
+
+    @cached_property
+    def coverable(self) -> np.ndarray:
+        """(F,) bool: faces seen by at least one candidate (the set U)."""
+        return np.asarray(self.seen.sum(axis=0)).ravel() > 0
+
+    @cached_property
+    def coverable_area(self) -> float:
+        return area(self.mesh, self.coverable)
+
+    @cached_property
+    def seen_csc(self) -> sp.csc_matrix:
+        m = self.seen.tocsc()
+        m.sort_indices()
+        return m
+
+    @cached_property
+    def view_edges(self) -> sp.csc_matrix:
+        """(V, E) CSC int32: faces of each view on each edge (the uncovered counts at the start)."""
+        mesh = self.mesh
+        good = np.flatnonzero(~mesh.degenerate)
+        incidence = sp.csr_matrix(
+            (np.ones(3 * len(good), dtype=np.int32), (np.repeat(good, 3), mesh.face_edges[good].ravel())),
+            shape=(mesh.n_faces, len(mesh.edges)),
+        )
+        k = (self.seen.astype(np.int32) @ incidence).tocsc()
+        k.sort_indices()
+        return k
+
+    @cached_property
+    def view_edge_positions(self) -> np.ndarray:
+        """(nnz(seen), 3) int64: for each nonzero of ``seen_csc`` (by face), where its 3 edges sit in
+        ``view_edges.data``."""
+        k, m, v = self.view_edges, self.seen_csc, self.n_views
+        cols = np.repeat(np.arange(k.shape[1], dtype=np.int64), np.diff(k.indptr))
+        keys = cols * v + k.indices
+        faces = np.repeat(np.arange(m.shape[1], dtype=np.int64), np.diff(m.indptr))
+        want = self.mesh.face_edges[faces] * v + m.indices[:, None].astype(np.int64)
+        return np.searchsorted(keys, want)
+
+    def state(self) -> CoverState:
+        """A fresh, empty cover state."""
+        return CoverState(self)
+
+
+def _column_positions(indptr: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """All data positions of the given CSC columns, concatenated."""
+    starts, stops = indptr[columns], indptr[columns + 1]
+    lengths = stops - starts
+    if lengths.sum() == 0:
+        return np.zeros(0, dtype=np.int64)
+    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
+    return np.arange(lengths.sum(), dtype=np.int64) + offsets
+
+
+class CoverState:
+    """The covered set X and, for every candidate v, the area gain and boundary change of X ∪ F_v.
+
+    Adding a view touches only the faces it newly covers, their edges, and the candidates
+    that see those edges, so a step costs in proportion to what changed, not to V x F.
+    """
+
+    def __init__(self, instance: Instance):
+        self.instance = instance
+        mesh = instance.mesh
+        self.covered = np.zeros(mesh.n_faces, dtype=bool)
+        self.edge_counts = np.zeros(len(mesh.edges), dtype=np.int64)
+        self.area = 0.0
+        self.length = 0.0
+        self.chosen: list[int] = []
+        self.gain = np.asarray(instance.seen @ mesh.face_areas).ravel()
+        self.overlap = np.zeros(instance.n_views, dtype=np.int64)
+        self.fresh = np.diff(instance.seen.indptr).astype(np.int64)
+        k = instance.view_edges
+        self._k = k.data.astype(np.int64)
+        self._k_rows = k.indices
+        self._k_cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
+        contrib = mesh.edge_lengths[self._k_cols] * on_boundary(self._k, mesh.edge_face_count[self._k_cols])
+        self.delta_length = np.bincount(self._k_rows, contrib, minlength=instance.n_views)
+
+    @property
+    def coverage(self) -> float:
+        """A(X) / A(U): the relative coverage used by the RCC."""
+        return self.area / self.instance.coverable_area if self.instance.coverable_area > 0 else 1.0
+
+    def eligible(self) -> tuple[np.ndarray, bool]:
+        """Candidates NBV may take (Alg. 1): they add area and overlap X (any, while X is empty).
+
+        Returns the (V,) bool mask and whether it fell back to non-overlapping candidates,
+        which happens when the coverable surface has parts no overlapping view reaches.
+        """
+        adds = self.fresh > 0
+        if not self.chosen:
+            return adds, False
+        ok = adds & (self.overlap > 0)
+        if ok.any() or not adds.any():
+            return ok, False
+        return adds, True
+
+    def union_scores(self, lam: float) -> np.ndarray:
+        """(V,) f_λ(X ∪ F_v) for every candidate."""
+        return score(self.area + self.gain, self.length + self.delta_length, lam)
+
+    def add(self, view: int) -> np.ndarray:
+        """Cover the faces of ``view``; returns the (k,) newly covered face indices."""
+        inst, mesh = self.instance, self.instance.mesh
+        m = inst.seen
+        faces = m.indices[m.indptr[view]:m.indptr[view + 1]]
+        new = faces[~self.covered[faces]]
+        self.chosen.append(int(view))
+        if len(new) == 0:
+            return new
+        self.covered[new] = True
+        self.area += float(mesh.face_areas[new].sum())
+
+        mc = inst.seen_csc
+        pos = _column_positions(mc.indptr, new)
+        rows = mc.indices[pos]
+        self.gain -= np.bincount(rows, mesh.face_areas[np.repeat(new, np.diff(mc.indptr)[new])], minlength=len(self.gain))
+        self.overlap += np.bincount(rows, minlength=len(self.overlap))
+        self.fresh -= np.bincount(rows, minlength=len(self.fresh))
+
+        touched = mesh.face_edges[new].ravel()
+        edges, added = np.unique(touched, return_counts=True)
+        lengths, n = mesh.edge_lengths[edges], mesh.edge_face_count[edges]
+        before = self.edge_counts[edges]
+        after = before + added
+        self.length += float(np.sum(lengths * (on_boundary(after, n).astype(float) - on_boundary(before, n))))
+
+        q = _column_positions(inst.view_edges.indptr, edges)
+        which = np.repeat(np.arange(len(edges)), np.diff(inst.view_edges.indptr)[edges])
+        old = lengths[which] * (on_boundary(before[which] + self._k[q], n[which]).astype(float)
+                                - on_boundary(before[which], n[which]))
+        decrement, counts = np.unique(inst.view_edge_positions[pos].ravel(), return_counts=True)
+        self._k[decrement] -= counts
+        new_contrib = lengths[which] * (on_boundary(after[which] + self._k[q], n[which]).astype(float)
+                                        - on_boundary(after[which], n[which]))
+        self.delta_length += np.bincount(self._k_rows[q], new_contrib - old, minlength=len(self.delta_length))
+        self.edge_counts[edges] = after
+        self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
+        return new
