@@ -1,0 +1,181 @@
+"""Exact minimum number of views as an integer program (HiGHS), with reductions and bounds.
+
+RCC = 1 is set cover over the coverable faces; RCC < 1 is area-weighted partial cover
+(``y_r <= sum x_v`` per face class, ``sum a_r y_r >= rcc * A(U)``). Before solving, faces
+seen by the same set of views are merged into one row; for set cover, a row whose view set
+strictly contains another row's is dropped (implied); a view whose rows are a subset of
+another view's is dropped (dominated, the lower index kept on ties). The solver is
+warm-started with the best heuristic plan and stopped at a time limit; the proven lower
+bound is always reported beside the best plan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..coverage import Instance
+
+
+@dataclass
+class Reduced:
+    """Face classes x views after the reductions."""
+
+    rows: sp.csr_matrix  # (R, V') bool: which kept views see each face class
+    weights: np.ndarray  # (R,) area of each face class
+    views: np.ndarray  # (V',) original indices of the kept views
+    stats: dict
+
+
+def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_000) -> Reduced:
+    """Merge identical rows, drop implied rows (set cover only) and dominated views."""
+    mesh = instance.mesh
+    faces = np.flatnonzero(instance.coverable)
+    cols = instance.seen_csc[:, faces].T.tocsr()  # (F_U, V) views seeing each face
+    cols.sort_indices()
+    stats = {"faces": len(faces), "views": instance.n_views}
+    keys = [cols.indices[cols.indptr[i]:cols.indptr[i + 1]].tobytes() for i in range(cols.shape[0])]
+    _, first, inverse = np.unique(np.array(keys, dtype=object), return_index=True, return_inverse=True)
+    rows = cols[first]
+    weights = np.bincount(inverse, mesh.face_areas[faces], minlength=len(first))
+    stats["distinct_rows"] = rows.shape[0]
+    views = np.arange(instance.n_views)
+    for _ in range(3):  # each reduction can enable the other; a few rounds reach a fixed point in practice
+        before = (rows.shape[0], len(views))
+        if full_cover and rows.shape[0] <= max_dominance_rows:
+            keep = ~_dominated_rows(rows)
+            rows, weights = rows[keep], weights[keep]
+        keep_v = ~_dominated_views(rows.T.tocsr())
+        rows, views = rows[:, keep_v].tocsr(), views[keep_v]
+        if (rows.shape[0], len(views)) == before:
+            break
+    stats.update(rows=rows.shape[0], kept_views=len(views))
+    return Reduced(rows, weights, views, stats)
+
+
+def _subset_pairs(sets: sp.csr_matrix, chunk: int = 1024):
+    """Yield (i, j) index arrays with set i ⊆ set j, i != j (rows of a bool matrix)."""
+    a = sets.astype(np.float32)
+    size = np.diff(sets.indptr)
+    at = a.T.tocsc()
+    for start in range(0, a.shape[0], chunk):
+        inter = (a[start:start + chunk] @ at).toarray()
+        i, j = np.nonzero(inter >= size[start:start + chunk, None] - 0.5)
+        i = i + start
+        keep = i != j
+        yield i[keep], j[keep]
+
+
+def _dominated_rows(rows: sp.csr_matrix) -> np.ndarray:
+    """Rows whose view set strictly contains another row's (their constraint is implied)."""
+    size = np.diff(rows.indptr)
+    out = np.zeros(rows.shape[0], dtype=bool)
+    for small, big in _subset_pairs(rows):
+        strict = size[small] < size[big]
+        out[big[strict]] = True
+    return out
+
+
+def _dominated_views(cols: sp.csr_matrix) -> np.ndarray:
+    """Views whose row set is contained in another kept view's; empty views too."""
+    size = np.diff(cols.indptr)
+    out = size == 0
+    for small, big in _subset_pairs(cols):
+        drop = (size[small] < size[big]) | ((size[small] == size[big]) & (small > big))
+        out[small[drop]] = True
+    return out
+
+
+@dataclass
+class ExactResult:
+    views: list[int]
+    optimal: bool
+    lower_bound: int
+    lp_bound: float
+    stats: dict
+
+
+def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: list[int] | None = None,
+          threads: int | None = None) -> ExactResult:
+    """Minimum views reaching the RCC; the best plan found, its proven lower bound, the LP bound."""
+    import highspy
+
+    full = rcc >= 1.0
+    red = reduce(instance, full)
+    r, v = red.rows.shape
+    target = rcc * float(red.weights.sum())
+
+    h = highspy.Highs()
+    h.silent()
+    h.setOptionValue("time_limit", float(time_limit))
+    h.setOptionValue("mip_rel_gap", 0.0)
+    if threads:
+        h.setOptionValue("threads", int(threads))
+    lp = highspy.HighsLp()
+    inf = highspy.kHighsInf
+    if full:
+        ncol, a = v, red.rows.astype(np.float64).tocsr()
+        row_lower, row_upper = np.ones(r), np.full(r, inf)
+        cost, upper = np.ones(v), np.ones(v)
+    else:
+        # columns: x (v views) then y (r face classes); rows: y_r - sum x <= 0, then sum a y >= target
+        ncol = v + r
+        cover = sp.hstack([-red.rows.astype(np.float64), sp.identity(r, format="csr")]).tocsr()
+        area_row = sp.csr_matrix(np.concatenate([np.zeros(v), red.weights])[None, :])
+        a = sp.vstack([cover, area_row]).tocsr()
+        row_lower = np.concatenate([np.full(r, -inf), [target * (1 - 1e-9)]])
+        row_upper = np.concatenate([np.zeros(r), [inf]])
+        cost, upper = np.concatenate([np.ones(v), np.zeros(r)]), np.ones(ncol)
+    lp.num_col_, lp.num_row_ = ncol, a.shape[0]
+    lp.col_cost_, lp.col_lower_, lp.col_upper_ = cost, np.zeros(ncol), upper
+    lp.row_lower_, lp.row_upper_ = row_lower, row_upper
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = a.indptr, a.indices, a.data
+    lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = ncol, a.shape[0]
+    h.passModel(lp)
+    h.run()
+    lp_bound = float(h.getInfo().objective_function_value)
+
+    h.changeColsIntegrality(v, np.arange(v, dtype=np.int32), np.full(v, highspy.HighsVarType.kInteger))
+    position = {int(view): k for k, view in enumerate(red.views)}
+    if warm_start:
+        x0 = np.zeros(ncol)
+        for view in _remap_warm_start(instance, red, warm_start, position):
+            x0[position[view]] = 1.0
+        if not full:
+            x0[v:] = (red.rows.astype(np.float64) @ x0[:v] > 0).astype(float)
+        sol = highspy.HighsSolution()
+        sol.col_value = x0
+        sol.value_valid = True
+        h.setSolution(sol)
+    h.run()
+    info = h.getInfo()
+    status = h.getModelStatus()
+    x = np.asarray(h.getSolution().col_value[:v])
+    views = sorted(int(red.views[k]) for k in np.flatnonzero(x > 0.5))
+    bound = int(np.ceil(max(info.mip_dual_bound, lp_bound) - 1e-6))
+    optimal = status == highspy.HighsModelStatus.kOptimal or (views and bound >= len(views))
+    if optimal:
+        bound = len(views)
+    return ExactResult(views, bool(optimal), bound, lp_bound, red.stats)
+
+
+def _remap_warm_start(instance: Instance, red: Reduced, plan: list[int], position: dict) -> list[int]:
+    """Replace dropped (dominated) views of a heuristic plan by a kept view that covers their rows."""
+    out = []
+    seen_cols = red.rows.T.tocsr()
+    for view in plan:
+        if view in position:
+            out.append(view)
+            continue
+        faces = instance.seen[view]
+        best, best_cover = None, -1
+        for k, kept in enumerate(red.views):
+            c = faces.multiply(instance.seen[int(kept)]).nnz
+            if c > best_cover and seen_cols[k].nnz:
+                best, best_cover = int(kept), c
+        if best is not None:
+            out.append(best)
+    return out

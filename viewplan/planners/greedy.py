@@ -1,0 +1,52 @@
+"""The greedy family: NBV (Alg. 1), purely greedy, alternating-λ, fixed λ, textbook greedy."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..coverage import CoverState, Instance
+from .plan import meets
+
+
+def nbv(state: CoverState, lam: float, overlap_rule: bool = True) -> tuple[int, bool]:
+    """Next best view, Alg. 1: maximise f_λ(f ∪ F) over candidates overlapping F.
+
+    Returns the chosen view (-1 when no candidate adds area) and whether the overlap rule
+    had to be dropped because no overlapping candidate adds area. Ties go to the lowest index.
+    """
+    if overlap_rule:
+        mask, fallback = state.eligible()
+    else:
+        mask, fallback = state.fresh > 0, False
+    if not mask.any():
+        return -1, False
+    scores = np.where(mask, state.union_scores(lam), -np.inf)
+    return int(np.argmax(scores)), fallback
+
+
+def run(instance: Instance, rcc: float, next_lambda: Callable[[int], float], overlap_rule: bool = True,
+        state: CoverState | None = None) -> tuple[CoverState, list[float], list[str]]:
+    """Add NBV(λ_k) views until the RCC is met; λ_k = ``next_lambda(k)`` for step k = 0, 1, ...
+
+    Returns the final state, the λ of every step, and trace notes (fallbacks, stalls).
+    """
+    state = state or instance.state()
+    lambdas, trace = [], []
+    while not meets(state.coverage, rcc):
+        lam = float(next_lambda(len(state.chosen)))
+        view, fallback = nbv(state, lam, overlap_rule)
+        if view < 0:
+            trace.append(f"step {len(state.chosen)}: no candidate adds area; coverage stops at {state.coverage:.6f}")
+            break
+        if fallback:
+            trace.append(f"step {len(state.chosen)}: no overlapping view adds area; took view {view} (disconnected part)")
+        state.add(view)
+        lambdas.append(lam)
+    return state, lambdas, trace
+
+
+def alternating(step: int, lam: float = 1.0) -> float:
+    """The paper's alternating-λ baseline: greedy first, then λ, 0, λ, 0, ..."""
+    return lam if step % 2 == 1 else 0.0

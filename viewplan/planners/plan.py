@@ -1,0 +1,57 @@
+"""The Plan record every planner returns, and the RCC rule they share."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..errors import InvalidInputError
+
+#: Relative slack on the RCC test, so float summation order never decides completeness.
+RCC_TOLERANCE = 1e-9
+
+
+def check_rcc(rcc: float) -> float:
+    """Validate a relative coverage criterion: a number in (0, 1]."""
+    try:
+        value = float(rcc)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"must be a number in (0, 1], got {rcc!r}", "rcc") from None
+    if not (np.isfinite(value) and 0.0 < value <= 1.0):
+        raise InvalidInputError(f"must lie in (0, 1], got {rcc!r}", "rcc")
+    return value
+
+
+def meets(coverage: float, rcc: float) -> bool:
+    return coverage >= rcc - RCC_TOLERANCE
+
+
+@dataclass
+class Plan:
+    """A self-describing plan: which views, in which order, how good, and how it was found."""
+
+    method: str
+    views: list[int]
+    coverage: float
+    rcc: float
+    n_candidates: int
+    seconds: float = 0.0
+    lambdas: list[float] | None = None
+    optimal: bool | None = None
+    lower_bound: int | None = None
+    lp_bound: float | None = None
+    source: str | None = None
+    trace: list[str] = field(default_factory=list)
+    params: dict = field(default_factory=dict)
+    mesh_hash: str = ""
+    camera_hash: str = ""
+
+    @property
+    def n_views(self) -> int:
+        return len(self.views)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["n_views"] = self.n_views
+        return {k: v for k, v in d.items() if v is not None}
