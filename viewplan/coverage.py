@@ -131,6 +131,20 @@ class Instance:
         want = self.mesh.face_edges[faces] * v + m.indices[:, None].astype(np.int64)
         return np.searchsorted(keys, want)
 
+    @cached_property
+    def initial(self) -> dict:
+        """Per-candidate arrays of the empty cover state, computed once and copied per reset."""
+        mesh, k = self.mesh, self.view_edges
+        cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
+        counts = k.data.astype(np.int64)
+        contrib = mesh.edge_lengths[cols] * on_boundary(counts, mesh.edge_face_count[cols])
+        return {
+            "k": counts,
+            "delta_length": np.bincount(k.indices, contrib, minlength=self.n_views),
+            "gain": np.asarray(self.seen @ mesh.face_areas).ravel(),
+            "fresh": np.diff(self.seen.indptr).astype(np.int64),
+        }
+
     def state(self) -> CoverState:
         """A fresh, empty cover state."""
         return CoverState(self)
@@ -161,15 +175,10 @@ class CoverState:
         self.area = 0.0
         self.length = 0.0
         self.chosen: list[int] = []
-        self.gain = np.asarray(instance.seen @ mesh.face_areas).ravel()
         self.overlap = np.zeros(instance.n_views, dtype=np.int64)
-        self.fresh = np.diff(instance.seen.indptr).astype(np.int64)
-        k = instance.view_edges
-        self._k = k.data.astype(np.int64)
-        self._k_rows = k.indices
-        self._k_cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
-        contrib = mesh.edge_lengths[self._k_cols] * on_boundary(self._k, mesh.edge_face_count[self._k_cols])
-        self.delta_length = np.bincount(self._k_rows, contrib, minlength=instance.n_views)
+        start = instance.initial
+        self.gain, self.fresh = start["gain"].copy(), start["fresh"].copy()
+        self.delta_length, self._k = start["delta_length"].copy(), start["k"].copy()
 
     @property
     def coverage(self) -> float:
@@ -228,7 +237,7 @@ class CoverState:
         self._k[decrement] -= counts
         new_contrib = lengths[which] * (on_boundary(after[which] + self._k[q], n[which]).astype(float)
                                         - on_boundary(after[which], n[which]))
-        self.delta_length += np.bincount(self._k_rows[q], new_contrib - old, minlength=len(self.delta_length))
+        self.delta_length += np.bincount(inst.view_edges.indices[q], new_contrib - old, minlength=len(self.delta_length))
         self.edge_counts[edges] = after
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
         return new

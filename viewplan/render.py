@@ -136,6 +136,7 @@ class IdRenderer:
         view = cameras.view_matrix(i)
         view[:3, 3] += view[:3, :3] @ self._center  # the mesh was uploaded centred
         mvp = (cameras.projection_matrix(i) @ view).astype(np.float32)
+        self._offscreen._platform.make_current()  # another renderer may have taken the thread's context
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._fbo)
         GL.glViewport(0, 0, self.width, self.height)
         for cap in (GL.GL_CULL_FACE, GL.GL_BLEND, GL.GL_DITHER, GL.GL_MULTISAMPLE):

@@ -107,8 +107,7 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     r, v = red.rows.shape
     target = rcc * float(red.weights.sum())
 
-    h = highspy.Highs()
-    h.silent()
+    h = _quiet_highs(highspy)
     h.setOptionValue("time_limit", float(time_limit))
     h.setOptionValue("mip_rel_gap", 0.0)
     if threads:
@@ -160,6 +159,24 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     if optimal:
         bound = len(views)
     return ExactResult(views, bool(optimal), bound, lp_bound, red.stats)
+
+
+def _quiet_highs(highspy):
+    """A silent solver; its licence banner goes to stderr so stdout stays clean for --json."""
+    import os
+    import sys
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        h = highspy.Highs()
+        h.silent()
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+    return h
 
 
 def _remap_warm_start(instance: Instance, red: Reduced, plan: list[int], position: dict) -> list[int]:

@@ -1,0 +1,70 @@
+"""The MDP of section 4.1: state = set of chosen views, action = λ ∈ Λ, transition = NBV(λ),
+reward -1 per transition, no discount, terminal once the RCC is met.
+
+Transitions are deterministic, so NBV results are memoised by state; the live cover state
+is rebuilt by replaying views only on a cache miss.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..coverage import Instance
+from ..planners import greedy
+from ..planners.plan import meets
+
+State = tuple  # sorted tuple of chosen view indices
+
+
+class ViewPlanningEnv:
+    """Deterministic λ-choice MDP over one planning instance.
+
+    Parameters
+    ----------
+    instance : Instance
+    rcc : float
+    lambdas : sequence of float
+        Λ, the admissible actions (paper: {0, 1}).
+    """
+
+    def __init__(self, instance: Instance, rcc: float, lambdas=(0.0, 1.0)):
+        self.instance, self.rcc, self.lambdas = instance, rcc, tuple(float(x) for x in lambdas)
+        self.n_views = instance.n_views
+        self.starts = np.flatnonzero(np.diff(instance.seen.indptr) > 0)
+        self._next: dict[State, list] = {}  # state -> next view per action (None until computed)
+        self._terminal: dict[State, bool] = {}
+        self._live = instance.state()
+        self.hits = self.misses = 0
+
+    def terminal(self, s: State) -> bool:
+        done = self._terminal.get(s)
+        if done is None:
+            self._goto(s)
+            done = self._terminal[s] = meets(self._live.coverage, self.rcc) or not (self._live.fresh > 0).any()
+        return done
+
+    def step(self, s: State, action: int) -> State:
+        """The state NBV(Λ[action]) leads to from ``s``."""
+        nxt = self._next.setdefault(s, [None] * len(self.lambdas))
+        view = nxt[action]
+        if view is None:
+            self.misses += 1
+            self._goto(s)
+            view = nxt[action] = greedy.nbv(self._live, self.lambdas[action])[0]
+        else:
+            self.hits += 1
+        return tuple(sorted(s + (view,)))
+
+    def _goto(self, s: State) -> None:
+        if tuple(sorted(self._live.chosen)) == s:
+            return
+        if not set(self._live.chosen) <= set(s):
+            self._live = self.instance.state()
+        for v in s:
+            if v not in self._live.chosen:
+                self._live.add(v)
+
+    @property
+    def hit_rate(self) -> float:
+        total = self.hits + self.misses
+        return self.hits / total if total else 0.0

@@ -1,0 +1,219 @@
+"""Training an agent, planning with its policy (section 4.2), model files, plots.
+
+The returned plan is the best of three, so it is never worse than greedy: the learned
+policy's plan, the best complete episode seen in training, and the purely greedy plan.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..coverage import Instance
+from ..errors import InvalidInputError, ModelFileError
+from ..planners.plan import Plan, check_rcc
+from .agent import Agent, Config
+from .env import ViewPlanningEnv
+from .mlp import MLP
+from .sarsa import Sarsa
+from .td import TD
+from .watkins_q import WatkinsQ
+
+AGENTS = {"sarsa": Sarsa, "watkins-q": WatkinsQ, "td": TD}
+MODEL_FORMAT = 1
+
+
+def instance_key(instance: Instance) -> str:
+    """Identifies the candidate face sets a model was trained on."""
+    h = hashlib.sha256(instance.mesh.hash.encode())
+    h.update(np.ascontiguousarray(instance.seen.indptr, dtype="<i8").tobytes())
+    h.update(np.ascontiguousarray(instance.seen.indices, dtype="<i8").tobytes())
+    return h.hexdigest()
+
+
+def make_agent(instance: Instance, method: str, rcc: float, config: Config, model=None) -> Agent:
+    if method not in AGENTS:
+        raise InvalidInputError(f"unknown agent {method!r}; use {', '.join(AGENTS)}", "method")
+    net = None
+    if model is not None:
+        net, saved = load_model(model, instance, method)
+        config.hidden, config.lambdas = saved["hidden"], tuple(saved["lambdas"])
+    env = ViewPlanningEnv(instance, rcc, config.lambdas)
+    return AGENTS[method](env, config, net)
+
+
+def rollout(agent: Agent, start: int) -> tuple[list[int], list[float]]:
+    """Follow the learned policy from the single-view state {start} until the RCC is met."""
+    env, s = agent.env, (int(start),)
+    views, lambdas = [int(start)], []
+    while not env.terminal(s):
+        if isinstance(agent, TD):
+            s_next, a = agent.best_successor(s)
+        else:
+            a = agent.greedy_action(s)
+            s_next = env.step(s, a)
+        views += [v for v in s_next if v not in s]
+        lambdas.append(agent.config.lambdas[a])
+        s = s_next
+    return views, lambdas
+
+
+def start_value(agent: Agent, start: int) -> float:
+    s = (int(start),)
+    if isinstance(agent, TD):
+        return agent.v(s)
+    return max(agent.q(s, a) for a in range(len(agent.config.lambdas)))
+
+
+def policy_plan(agent: Agent, start: str = "rollout") -> tuple[list[int], list[float], str]:
+    """The paper picks the start of highest estimated value; ``rollout`` tries every start."""
+    starts = agent.env.starts
+    if start == "value":
+        best = int(starts[int(np.argmax([start_value(agent, c) for c in starts]))])
+        return (*rollout(agent, best), "value")
+    plans = [rollout(agent, c) for c in starts]
+    k = int(np.argmin([len(p[0]) for p in plans]))
+    return (*plans[k], "rollout")
+
+
+def train(instance: Instance, method: str, rcc: float, episodes: int | None = None, seed: int | None = None,
+          model=None, progress: bool = False, callback=None, config: Config | None = None) -> tuple[Agent, float]:
+    """Train an agent; returns it and the mean milliseconds per episode."""
+    rcc = check_rcc(rcc)
+    config = config or Config()
+    if episodes is not None:
+        if int(episodes) < 0:
+            raise InvalidInputError(f"must be >= 0, got {episodes}", "episodes")
+        config.episodes = int(episodes)
+    if seed is not None:
+        config.seed = int(seed)
+    agent = make_agent(instance, method, rcc, config, model)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.episodes, desc=f"training {method}", unit="ep", leave=False, mininterval=0.5)
+
+    def step(a: Agent):
+        if bar is not None:
+            bar.update(1)
+            if a.episodes_done % 100 == 0:
+                bar.set_postfix(views=a.history[-1], best=len(a.best_views))
+        if callback is not None:
+            callback(a)
+
+    start = time.perf_counter()
+    agent.train(config.episodes, step)
+    elapsed = time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    return agent, 1000.0 * elapsed / max(config.episodes, 1)
+
+
+def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int | None = None,
+                    seed: int | None = None, model=None, plots=None, progress: bool = False,
+                    start: str = "rollout", callback=None, config: Config | None = None) -> Plan:
+    from ..planners import coverage_of, heuristic
+
+    rcc = check_rcc(rcc)
+    t0 = time.perf_counter()
+    agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config)
+    candidates = []
+    pviews, plambdas, how = policy_plan(agent, start)
+    candidates.append(("policy", pviews, plambdas))
+    if agent.best_views is not None:
+        candidates.append(("best-episode", agent.best_views, agent.best_lambdas))
+    g = heuristic(instance, "greedy", rcc)
+    candidates.append(("greedy", g.views, g.lambdas))
+    source, views, lambdas = min(candidates, key=lambda c: len(c[1]))  # first wins ties: policy first
+    out = Plan(method=method, views=list(views), coverage=coverage_of(instance, views), rcc=rcc,
+               n_candidates=instance.n_views, lambdas=list(lambdas), source=source,
+               params={**agent.config.to_dict(), "start": how, "episodes": agent.episodes_done,
+                       "ms_per_episode": ms, "nbv_cache_hit_rate": agent.env.hit_rate,
+                       "policy_views": len(pviews), "greedy_views": g.n_views},
+               trace=[f"policy {len(pviews)} views, best episode "
+                      f"{len(agent.best_views) if agent.best_views else '-'}, greedy {g.n_views}: {source} wins"])
+    out.seconds = time.perf_counter() - t0
+    if plots:
+        write_plots(agent, pviews, Path(plots))
+    return out
+
+
+def train_and_save(instance: Instance, method: str, rcc: float, out, **options) -> dict:
+    options.pop("plots", None)
+    agent, ms = train(instance, method, rcc, **options)
+    save_model(agent, instance, method, out)
+    return {"episodes": agent.episodes_done, "ms_per_episode": ms,
+            "best_views": len(agent.best_views) if agent.best_views else None}
+
+
+def save_model(agent: Agent, instance: Instance, method: str, path) -> None:
+    meta = {"format": MODEL_FORMAT, "method": method, "n_views": instance.n_views,
+            "instance": instance_key(instance), "hidden": agent.config.hidden,
+            "lambdas": list(agent.config.lambdas), "episodes": agent.episodes_done, "rcc": agent.env.rcc}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, theta=agent.net.theta, meta=np.str_(json.dumps(meta)))
+    tmp.replace(path)
+
+
+def load_model(path, instance: Instance, method: str) -> tuple[MLP, dict]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            theta, meta = z["theta"], json.loads(str(z["meta"]))
+    except Exception as exc:
+        raise ModelFileError(f"cannot read model {path}: {exc}") from None
+    if meta.get("format") != MODEL_FORMAT:
+        raise ModelFileError(f"{path}: unsupported model format {meta.get('format')!r}")
+    if meta["method"] != method:
+        raise ModelFileError(f"{path} holds a {meta['method']} model, not {method}")
+    if meta["n_views"] != instance.n_views or meta["instance"] != instance_key(instance):
+        raise ModelFileError(f"{path} was trained on another instance ({meta['n_views']} candidates)")
+    n_in = instance.n_views + (0 if method == "td" else len(meta["lambdas"]))
+    net = MLP(n_in, meta["hidden"])
+    if theta.shape != net.theta.shape or not np.all(np.isfinite(theta)):
+        raise ModelFileError(f"{path}: weights do not fit a {meta['hidden']}-unit network")
+    net.theta[:] = theta
+    return net, meta
+
+
+def write_plots(agent: Agent, plan_views: list[int], folder: Path) -> list[Path]:
+    """Fig. 7 style learning curve and Fig. 9 style estimated-vs-actual return along the plan."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    h = np.asarray(agent.history, dtype=float)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(h, lw=0.5, alpha=0.4, label="views per episode")
+    if len(h):
+        w = max(1, len(h) // 50)
+        ax.plot(np.arange(w - 1, len(h)), np.convolve(h, np.ones(w) / w, mode="valid"), lw=2,
+                label=f"moving average ({w})")
+    ax.set(xlabel="episode", ylabel="views", title=f"{agent.name}: learning curve")
+    ax.legend()
+    curve = folder / f"{agent.name}_learning_curve.png"
+    fig.savefig(curve, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+    states = [tuple(sorted(plan_views[:k])) for k in range(1, len(plan_views) + 1)]
+    estimated = [start_value(agent, s[0]) if len(s) == 1 else
+                 (agent.v(s) if isinstance(agent, TD) else max(agent.q(s, a) for a in range(len(agent.config.lambdas))))
+                 for s in states]
+    actual = [-(len(plan_views) - k + 1) for k in range(1, len(plan_views) + 1)]  # terminal target -1 included
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(range(1, len(states) + 1), actual, "o-", label="actual return")
+    ax.plot(range(1, len(states) + 1), estimated, "s--", label="estimated value")
+    ax.set(xlabel="views chosen", ylabel="return", title=f"{agent.name}: estimated vs actual return")
+    ax.legend()
+    ret = folder / f"{agent.name}_returns.png"
+    fig.savefig(ret, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return [curve, ret]

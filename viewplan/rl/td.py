@@ -1,0 +1,41 @@
+"""TD(λ) on state values with eligibility traces, line by line after Alg. 3."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .agent import Agent
+
+
+class TD(Agent):
+    name = "td"
+    uses_actions = False
+
+    def v(self, s) -> float:
+        return self.net.value(self.x(s))
+
+    def best_successor(self, s) -> tuple[tuple, int]:
+        """argmax over S = {s ∪ NBV(λ) : λ ∈ Λ} of v(s'); ties to the first λ."""
+        successors = [self.env.step(s, a) for a in range(len(self.config.lambdas))]
+        k = int(np.argmax([self.v(t) for t in successors]))
+        return successors[k], k
+
+    def episode(self) -> None:
+        cfg, env, net = self.config, self.env, self.net
+        s = self.random_start()
+        views, lambdas = list(s), []
+        e = np.zeros_like(net.theta)
+        r = -1.0
+        while True:
+            delta = r - net.add_gradient(self.x(s), e)  # e <- e + ∇v(s); δ <- r - v(s)
+            if env.terminal(s):
+                net.theta += cfg.learning_rate * delta * e
+                break
+            s_next, k = self.best_successor(s)  # s <- argmax_{s' ∈ S} v(s')
+            views += [v for v in s_next if v not in s]
+            lambdas.append(cfg.lambdas[k])
+            s = s_next
+            delta += self.v(s)  # δ <- δ + v(s)
+            net.theta += cfg.learning_rate * delta * e
+            e *= cfg.trace  # e <- μ_e e
+        self.finish_episode(views, lambdas)
