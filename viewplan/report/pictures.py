@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import os
+from pathlib import Path
 
-os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+import numpy as np
 
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from ..cameras import Cameras  # noqa: E402
-from ..mesh import Mesh  # noqa: E402
+from ..cameras import Cameras
+from ..mesh import Mesh
 
 UNCOVERED = np.array([0.55, 0.55, 0.55])
 
@@ -34,53 +30,51 @@ def face_owner(mesh: Mesh, seen, views: list[int]) -> np.ndarray:
 
 def render_faces(mesh: Mesh, face_colors: np.ndarray, path, cameras: Cameras | None = None,
                  views: list[int] | None = None, size=(800, 600), direction=None) -> Path:
-    """Render the mesh with per-face colours, lit, and draw the selected cameras as lines."""
-    import pyrender
-    import trimesh
-    from PIL import Image
+    """Render the mesh with per-face colours and headlight shading; draw selected cameras.
+
+    Uses the exact face-ID renderer, so every pixel shows the colour of the face that is
+    really visible there; camera positions (dots) and view directions (lines) are projected.
+    """
+    from PIL import Image, ImageDraw
+
+    from ..cameras import make
+    from ..render import IdRenderer
 
     center, radius = mesh.bounding_sphere
-    tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
-    tm.visual.face_colors = np.c_[np.clip(face_colors, 0, 1) * 255, np.full(len(face_colors), 255)].astype(np.uint8)
-    scene = pyrender.Scene(bg_color=[1, 1, 1, 1], ambient_light=[0.45, 0.45, 0.45])
-    scene.add(pyrender.Mesh.from_trimesh(tm, smooth=False, material=pyrender.MetallicRoughnessMaterial(
-        doubleSided=True, baseColorFactor=[1, 1, 1, 1], metallicFactor=0.0, roughnessFactor=1.0)))
     reach = radius
     if cameras is not None and views:
-        pos = cameras.position[views]
-        tips = pos + cameras.forward[views] * 0.35 * radius
-        segments = np.stack([pos, tips], axis=1).reshape(-1, 3)
-        lines = pyrender.Primitive(positions=segments, mode=1, color_0=np.tile([0.1, 0.1, 0.1, 1.0], (len(segments), 1)))
-        scene.add(pyrender.Mesh([lines]))
-        points = pyrender.Primitive(positions=pos, mode=0, color_0=np.tile([0.8, 0.0, 0.0, 1.0], (len(pos), 1)))
-        scene.add(pyrender.Mesh([points]))
-        reach = max(reach, float(np.linalg.norm(pos - center, axis=1).max()))
+        reach = max(reach, float(np.linalg.norm(cameras.position[views] - center, axis=1).max()))
     d = np.asarray(direction if direction is not None else (1.0, -1.2, 0.9), dtype=float)
     d /= np.linalg.norm(d)
-    eye = center + d * reach * 2.4
-    pose = _look_at(eye, center)
-    scene.add(pyrender.PerspectiveCamera(yfov=np.radians(35), znear=reach * 0.05, zfar=reach * 10), pose=pose)
-    scene.add(pyrender.DirectionalLight(intensity=3.0), pose=pose)
-    r = pyrender.OffscreenRenderer(*size, point_size=6.0)
-    try:
-        color, _ = r.render(scene)
-    finally:
-        r.delete()
+    eye = center + d * reach * 2.2
+    w, h = size
+    view = make([eye], [center - eye], yfov=np.radians(40), znear=reach * 0.05, zfar=reach * 10, width=w, height=h)
+    with IdRenderer(mesh, w, h) as r:
+        ids = r.render_ids(view, 0)
+    shade = 0.35 + 0.65 * np.abs(mesh.face_normals @ -view.forward[0])
+    rgb = np.ones((h, w, 3))
+    hit = ids >= 0
+    rgb[hit] = face_colors[ids[hit]] * shade[ids[hit], None]
+    img = Image.fromarray((np.clip(rgb, 0, 1) * 255).astype(np.uint8))
+    if cameras is not None and views:
+        draw = ImageDraw.Draw(img)
+        pos = cameras.position[views]
+        tips = pos + cameras.forward[views] * 0.35 * radius
+        a, b = _project(view, pos), _project(view, tips)
+        for (x0, y0), (x1, y1) in zip(a, b, strict=True):
+            draw.line([(x0, y0), (x1, y1)], fill=(20, 20, 20), width=2)
+            draw.ellipse([x0 - 4, y0 - 4, x0 + 4, y0 + 4], fill=(200, 0, 0))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(color).save(path)
+    img.save(path)
     return path
 
 
-def _look_at(eye, target) -> np.ndarray:
-    f = target - eye
-    f /= np.linalg.norm(f)
-    up = np.array([0.0, 0.0, 1.0]) if abs(f[2]) < 0.99 else np.array([0.0, 1.0, 0.0])
-    right = np.cross(f, up)
-    right /= np.linalg.norm(right)
-    m = np.eye(4)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = right, np.cross(right, f), -f, eye
-    return m
+def _project(cams: Cameras, points: np.ndarray) -> np.ndarray:
+    """(n, 2) pixel coordinates of world points in camera 0 (row 0 at the top)."""
+    hpts = np.c_[points, np.ones(len(points))] @ (cams.projection_matrix(0) @ cams.view_matrix(0)).T
+    ndc = hpts[:, :2] / hpts[:, 3:]
+    return np.c_[(ndc[:, 0] + 1) / 2 * cams.width, (1 - ndc[:, 1]) / 2 * cams.height]
 
 
 def coverage_render(mesh: Mesh, seen, cameras: Cameras, views: list[int], path, **kw) -> Path:
