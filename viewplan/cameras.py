@@ -19,6 +19,7 @@ from .errors import CameraError
 from .mesh import Mesh
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_YFOV_DEG = 640, 480, 60.0
+DEFAULT_YFOV_RAD = float(np.radians(DEFAULT_YFOV_DEG))
 MAX_CAMERAS = 100_000
 MAX_IMAGE_SIDE = 8192
 
@@ -105,7 +106,7 @@ class Cameras:
         )
 
 
-def make(position, forward, up=None, yfov=np.radians(DEFAULT_YFOV_DEG), znear=None, zfar=None,
+def make(position, forward, up=None, yfov=DEFAULT_YFOV_RAD, znear=None, zfar=None,
          width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT) -> Cameras:
     """Validate arrays and build :class:`Cameras`; ``up`` is orthogonalised against ``forward``.
 

@@ -218,7 +218,8 @@ class CoverState:
         mc = inst.seen_csc
         pos = _column_positions(mc.indptr, new)
         rows = mc.indices[pos]
-        self.gain -= np.bincount(rows, mesh.face_areas[np.repeat(new, np.diff(mc.indptr)[new])], minlength=len(self.gain))
+        face_of = np.repeat(new, np.diff(mc.indptr)[new])
+        self.gain -= np.bincount(rows, mesh.face_areas[face_of], minlength=len(self.gain))
         self.overlap += np.bincount(rows, minlength=len(self.overlap))
         self.fresh -= np.bincount(rows, minlength=len(self.fresh))
 
@@ -237,7 +238,8 @@ class CoverState:
         self._k[decrement] -= counts
         new_contrib = lengths[which] * (on_boundary(after[which] + self._k[q], n[which]).astype(float)
                                         - on_boundary(after[which], n[which]))
-        self.delta_length += np.bincount(inst.view_edges.indices[q], new_contrib - old, minlength=len(self.delta_length))
+        rows_q = inst.view_edges.indices[q]
+        self.delta_length += np.bincount(rows_q, new_contrib - old, minlength=len(self.delta_length))
         self.edge_counts[edges] = after
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
         return new

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -38,10 +38,12 @@ def run(instance: Instance, rcc: float, next_lambda: Callable[[int], float], ove
         lam = float(next_lambda(len(state.chosen)))
         view, fallback = nbv(state, lam, overlap_rule)
         if view < 0:
-            trace.append(f"step {len(state.chosen)}: no candidate adds area; coverage stops at {state.coverage:.6f}")
+            trace.append(f"step {len(state.chosen)}: no candidate adds area; "
+                         f"coverage stops at {state.coverage:.6f}")
             break
         if fallback:
-            trace.append(f"step {len(state.chosen)}: no overlapping view adds area; took view {view} (disconnected part)")
+            trace.append(f"step {len(state.chosen)}: no overlapping view adds area; "
+                         f"took view {view} (disconnected part)")
         state.add(view)
         lambdas.append(lam)
     return state, lambdas, trace

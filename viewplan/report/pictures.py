@@ -87,5 +87,6 @@ def coverage_render(mesh: Mesh, seen, cameras: Cameras, views: list[int], path, 
 def multiplicity_render(mesh: Mesh, seen, views: list[int], path, **kw) -> Path:
     """Fig. 2: green where one selected view covers a face, red where several do."""
     counts = np.asarray(seen[views].sum(axis=0)).ravel()
-    colors = np.where(counts[:, None] == 1, [0.2, 0.75, 0.3], np.where(counts[:, None] > 1, [0.85, 0.2, 0.2], UNCOVERED))
+    several = np.where(counts[:, None] > 1, [0.85, 0.2, 0.2], UNCOVERED)
+    colors = np.where(counts[:, None] == 1, [0.2, 0.75, 0.3], several)
     return render_faces(mesh, colors, path, **kw)

@@ -1,0 +1,147 @@
+"""Value network gradients, agents on instances with known answers, the never-worse guarantee."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from viewplan import planners
+from viewplan.errors import ModelFileError
+from viewplan.rl import planning
+from viewplan.rl.agent import Config
+from viewplan.rl.env import ViewPlanningEnv
+from viewplan.rl.mlp import MLP
+
+from .helpers import instance_from_quads, random_instance
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_analytic_gradient_matches_finite_differences(seed):
+    rng = np.random.default_rng(seed)
+    net = MLP(n_inputs=12, hidden=7, seed=seed)
+    net.theta += rng.normal(0, 0.3, net.theta.shape)
+    active = np.sort(rng.choice(12, size=4, replace=False))
+    grad = net.gradient(active)
+    numeric = np.zeros_like(grad)
+    eps = 1e-6
+    for k in range(len(net.theta)):
+        old = net.theta[k]
+        net.theta[k] = old + eps
+        up = net.value(active)
+        net.theta[k] = old - eps
+        down = net.value(active)
+        net.theta[k] = old
+        numeric[k] = (up - down) / (2 * eps)
+    assert np.linalg.norm(grad - numeric) / np.linalg.norm(numeric) < 1e-6
+
+
+def test_sparse_input_equals_dense_forward():
+    net = MLP(n_inputs=9, hidden=5, seed=3)
+    active = np.array([1, 4, 8])
+    x = np.zeros(9)
+    x[active] = 1
+    sigma = 1 / (1 + np.exp(-(net.W @ x + net.b_hidden)))
+    assert net.value(active) == pytest.approx(net.theta[-1] + net.w @ sigma)
+
+
+def greedy_trap():
+    # greedy takes the middle view 0 first (ties break low) and needs 3; views 1 and 2 suffice
+    # and overlap on quad 4, so NBV's overlap rule lets an episode started at view 1 find them
+    return instance_from_quads(8, [[2, 3, 4, 5, 6], [0, 1, 2, 3, 4], [4, 5, 6, 7]])
+
+
+@pytest.mark.parametrize("method", ["sarsa", "watkins-q", "td"])
+def test_each_agent_beats_greedy_on_a_trap(method):
+    inst = greedy_trap()
+    assert planners.plan(inst, "greedy").n_views == 3
+    optimum = planners.plan(inst, "exact").n_views
+    p = planners.plan(inst, method, 1.0, episodes=50, seed=0)
+    assert p.n_views == optimum == 2
+    assert p.source in ("policy", "best-episode")
+    assert planners.meets(planners.coverage_of(inst, p.views), 1.0)
+
+
+def test_lambda_choice_matters_on_the_nbv_chain():
+    # the agents must reach the best plan that any λ sequence from any start reaches
+    inst = instance_from_quads(8, [[0, 1, 2], [2, 3, 4, 5, 6], [3, 4, 5, 6, 7], [7]])
+    env = ViewPlanningEnv(inst, 1.0)
+    best = min(len(run) for run in _all_lambda_runs(env))
+    for method in ("sarsa", "watkins-q", "td"):
+        p = planners.plan(inst, method, 1.0, episodes=80, seed=1)
+        assert p.n_views == best
+
+
+def _all_lambda_runs(env):
+    """Every λ sequence from every start, by exhaustive search over the deterministic MDP."""
+    stack = [((int(c),), [int(c)]) for c in env.starts]
+    while stack:
+        s, views = stack.pop()
+        if env.terminal(s):
+            yield views
+            continue
+        for a in range(len(env.lambdas)):
+            t = env.step(s, a)
+            stack.append((t, views + [v for v in t if v not in s]))
+
+
+@pytest.mark.parametrize("method", ["sarsa", "watkins-q", "td"])
+def test_seeded_runs_repeat_exactly(method):
+    inst = random_instance(2, views=14)
+    a = planning.train(inst, method, 1.0, episodes=40, seed=5)[0]
+    b = planning.train(inst, method, 1.0, episodes=40, seed=5)[0]
+    assert np.array_equal(a.net.theta, b.net.theta) and a.history == b.history
+    c = planning.train(inst, method, 1.0, episodes=40, seed=6)[0]
+    assert not np.array_equal(a.net.theta, c.net.theta)
+
+
+@pytest.mark.parametrize("method", ["sarsa", "watkins-q", "td"])
+def test_traces_reset_every_episode(method):
+    inst = random_instance(4, views=14)
+    agent = planning.train(inst, method, 1.0, episodes=3, seed=0)[0]
+    # a fresh agent with the same weights and random state must do exactly the same next episode
+    fresh = planning.make_agent(inst, method, 1.0, copy.deepcopy(agent.config))
+    fresh.net.theta[:] = agent.net.theta
+    fresh.rng = copy.deepcopy(agent.rng)
+    fresh.episodes_done = agent.episodes_done
+    agent.episode()
+    fresh.episode()
+    assert np.array_equal(agent.net.theta, fresh.net.theta)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_never_worse_than_greedy(seed):
+    inst = random_instance(seed, views=16)
+    g = planners.plan(inst, "greedy", 1.0).n_views
+    for method in ("sarsa", "watkins-q", "td"):
+        p = planners.plan(inst, method, 1.0, episodes=10, seed=seed)
+        assert p.n_views <= g
+        assert planners.meets(planners.coverage_of(inst, p.views), 1.0)
+
+
+def test_model_round_trip_and_mismatch(tmp_path):
+    inst = random_instance(1, views=12)
+    path = tmp_path / "m.npz"
+    planning.train_and_save(inst, "td", 1.0, path, episodes=20, seed=0)
+    agent = planning.make_agent(inst, "td", 1.0, Config(episodes=0), model=path)
+    saved = planning.train(inst, "td", 1.0, episodes=20, seed=0)[0]
+    assert np.array_equal(agent.net.theta, saved.net.theta)
+    with pytest.raises(ModelFileError, match="sarsa"):
+        planning.make_agent(inst, "sarsa", 1.0, Config(), model=path)
+    with pytest.raises(ModelFileError, match="another instance"):
+        planning.make_agent(random_instance(2, views=12), "td", 1.0, Config(), model=path)
+    (tmp_path / "bad.npz").write_bytes(b"not a model")
+    with pytest.raises(ModelFileError):
+        planning.make_agent(inst, "td", 1.0, Config(), model=tmp_path / "bad.npz")
+
+
+def test_memoised_transitions_hit_the_cache():
+    inst = random_instance(0, views=12)
+    p = planners.plan(inst, "td", 1.0, episodes=60, seed=0)
+    assert 0.5 < p.params["nbv_cache_hit_rate"] <= 1.0
+
+
+def test_plots_are_written(tmp_path):
+    inst = random_instance(0, views=10)
+    planners.plan(inst, "sarsa", 1.0, episodes=20, seed=0, plots=tmp_path)
+    assert (tmp_path / "sarsa_learning_curve.png").stat().st_size > 1000
+    assert (tmp_path / "sarsa_returns.png").stat().st_size > 1000

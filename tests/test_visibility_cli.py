@@ -1,0 +1,102 @@
+"""Visibility matrices on disk and the command line, end to end with real rendering."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from viewplan import cameras as vc
+from viewplan import mesh as vm
+from viewplan import visibility as vv
+from viewplan.cli import main
+from viewplan.errors import InvalidInputError
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "viewplan.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300)
+
+
+@pytest.fixture
+def box_file(tmp_path):
+    path = tmp_path / "box.ply"
+    trimesh.creation.box().subdivide().export(path)
+    return path
+
+
+def test_npz_round_trip_is_readable_with_numpy_alone(tmp_path):
+    m = vm.builtin("two-boxes")
+    vis = vv.compute(m, vc.generate("sphere:6", m, 64, 48))
+    path = tmp_path / "v.npz"
+    vv.save(vis, path)
+    z = np.load(path)
+    assert z["vis_indptr"].shape == (7,) and z["faces"].shape == (m.n_faces, 3)
+    assert np.array_equal(vv.load(path).pixels.toarray(), vis.pixels.toarray())
+
+
+def test_thresholds_and_limits(tmp_path):
+    m = vm.builtin("sphere")
+    cams = vc.generate("sphere:4", m, 64, 48)
+    full = vv.compute(m, cams)
+    strict = vv.compute(m, cams, vv.Settings(min_pixels=5))
+    assert strict.pixels.nnz < full.pixels.nnz and strict.pixels.data.min() >= 5
+    grazing = vv.compute(m, cams, vv.Settings(max_incidence_deg=30))
+    assert grazing.pixels.nnz < full.pixels.nnz
+    near = vv.compute(m, cams, vv.Settings(max_range=1.0))
+    assert near.pixels.nnz == 0  # the cameras stand further than 1 from every face
+    with pytest.raises(InvalidInputError, match="min_pixels"):
+        vv.Settings(min_pixels=0)
+
+
+def test_cache_serves_the_same_matrix(tmp_path):
+    m = vm.builtin("box")
+    cams = vc.generate("sphere:4", m, 32, 24)
+    a = vv.cached(m, cams, cache_dir=tmp_path)
+    files = list((tmp_path / "visibility").glob("*.npz"))
+    assert len(files) == 1
+    b = vv.cached(m, cams, cache_dir=tmp_path)
+    assert np.array_equal(a.pixels.toarray(), b.pixels.toarray())
+    files[0].write_bytes(b"damaged")  # a damaged entry is recomputed
+    assert np.array_equal(vv.cached(m, cams, cache_dir=tmp_path).pixels.toarray(), a.pixels.toarray())
+
+
+def test_cli_visibility_then_plan_json(tmp_path, box_file):
+    out = tmp_path / "vis.npz"
+    r = run_cli("visibility", box_file, "--cameras", "sphere:20", "--width", "64", "--height", "48", "--out", out)
+    assert r.returncode == 0, r.stderr
+    for method in ("greedy", "alternating", "exact", "td"):
+        extra = ["--episodes", "20"] if method == "td" else []
+        r = run_cli("plan", out, "--method", method, "--json", *extra)
+        assert r.returncode == 0, r.stderr
+        doc = json.loads(r.stdout)
+        for key in ("method", "views", "coverage", "rcc", "n_views", "n_candidates", "seconds"):
+            assert key in doc
+        assert doc["coverage"] >= 1.0 - 1e-9 and doc["n_views"] == len(doc["views"])
+        if method == "exact":
+            assert doc["optimal"] is True and doc["lower_bound"] == doc["n_views"]
+
+
+def test_cli_plan_from_a_mesh_uses_the_cache(tmp_path, box_file, monkeypatch):
+    monkeypatch.setenv("VIEWPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    args = ["plan", box_file, "--cameras", "sphere:10", "--width", "48", "--height", "36", "--json"]
+    assert run_cli(*args).returncode == 0
+    assert len(list((tmp_path / "cache" / "visibility").glob("*.npz"))) == 1
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["plan", "{box}", "--rcc", "1.5"], "rcc"),
+    (["plan", "{box}", "--method", "nope"], "method"),
+    (["plan", "{nan}"], "not finite"),
+    (["plan", "{box}", "--cameras", "{empty}"], "empty"),
+])
+def test_cli_bad_input_is_a_clear_error(tmp_path, box_file, args, needle, capsys):
+    nan = tmp_path / "nan.obj"
+    nan.write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n")
+    empty = tmp_path / "empty.json"
+    empty.write_text('{"cameras": []}')
+    filled = [a.format(box=box_file, nan=nan, empty=empty) for a in args]
+    assert main(filled + ["--width", "32", "--height", "24"]) == 2
+    assert needle in capsys.readouterr().err

@@ -1,0 +1,65 @@
+"""``viewplan bench rl``: ms per training episode, sparse network vs a naive dense reference.
+
+Both run the same agents on the same memoised environment in this process; the reference
+only swaps the network for one that builds the dense input vector and the dense gradient,
+as a direct transcription of eq. 4-5 would.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..coverage import Instance
+from .agent import Config
+from .mlp import MLP
+from .planning import make_agent
+
+
+class DenseMLP(MLP):
+    """Same network, computed densely: W @ x over all D inputs and outer(g, x) gradients."""
+
+    def _dense(self, active):
+        x = np.zeros(self.n_inputs)
+        x[active] = 1.0
+        return x
+
+    def hidden_activations(self, active):
+        return 1.0 / (1.0 + np.exp(-(self.W @ self._dense(active) + self.b_hidden)))
+
+    def add_gradient(self, active, out, scale=1.0):
+        x = self._dense(active)
+        sigma = self.hidden_activations(active)
+        g = self.w * sigma * (1.0 - sigma)
+        h, d = self.hidden, self.n_inputs
+        out[: h * d] += scale * np.outer(g, x).ravel()
+        out[h * d: h * d + h] += scale * g
+        out[h * d + h: h * d + 2 * h] += scale * sigma
+        out[-1] += scale
+        return float(self.theta[-1] + self.w @ sigma)
+
+
+def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
+    print(f"{instance.mesh.name}: {instance.n_views} candidates, {episodes} episodes per agent, RCC {rcc}")
+    for method in ("sarsa", "watkins-q", "td"):
+        agent = make_agent(instance, method, rcc, Config(episodes=episodes))
+        t = time.perf_counter()
+        agent.train(episodes)
+        fast = 1000 * (time.perf_counter() - t) / episodes
+        # the reference reuses the warmed environment so that only the network differs
+        ref = make_agent(instance, method, rcc, Config(episodes=episodes))
+        ref.env = agent.env
+        ref.net = DenseMLP(agent.net.n_inputs, agent.net.hidden, 0)
+        t = time.perf_counter()
+        ref.train(episodes)
+        dense = 1000 * (time.perf_counter() - t) / episodes
+        t = time.perf_counter()
+        again = make_agent(instance, method, rcc, Config(episodes=episodes))
+        again.env = agent.env
+        again.train(episodes)
+        warm = 1000 * (time.perf_counter() - t) / episodes
+        print(f"{method:10s} sparse {fast:7.3f} ms/ep (cold NBV cache), {warm:7.3f} ms/ep (warm); dense reference "
+              f"{dense:7.3f} ms/ep (warm): {dense / warm:5.1f}x; NBV cache hit rate {agent.env.hit_rate:.3f}; "
+              f"best {len(agent.best_views)} views")
+    return 0
