@@ -121,6 +121,14 @@ class Instance:
         return k
 
     @cached_property
+    def views_per_face(self) -> np.ndarray:
+        return np.diff(self.seen_csc.indptr)
+
+    @cached_property
+    def views_per_edge(self) -> np.ndarray:
+        return np.diff(self.view_edges.indptr)
+
+    @cached_property
     def view_edge_positions(self) -> np.ndarray:
         """(nnz(seen), 3) int64: for each nonzero of ``seen_csc`` (by face), where its 3 edges sit in
         ``view_edges.data``."""
@@ -136,7 +144,7 @@ class Instance:
         """Per-candidate arrays of the empty cover state, computed once and copied per reset."""
         mesh, k = self.mesh, self.view_edges
         cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
-        counts = k.data.astype(np.int64)
+        counts = k.data.astype(np.int32)
         contrib = mesh.edge_lengths[cols] * on_boundary(counts, mesh.edge_face_count[cols])
         return {
             "k": counts,
@@ -148,6 +156,14 @@ class Instance:
     def state(self) -> CoverState:
         """A fresh, empty cover state."""
         return CoverState(self)
+
+
+def _decrement(values: np.ndarray, positions: np.ndarray) -> None:
+    """values[p] -= 1 for every p in positions, repeats included."""
+    if 16 * len(positions) > len(values):  # dense pass beats ufunc.at's per-element cost
+        values -= np.bincount(positions, minlength=len(values)).astype(values.dtype)
+    else:
+        np.subtract.at(values, positions, 1)
 
 
 def _column_positions(indptr: np.ndarray, columns: np.ndarray) -> np.ndarray:
@@ -218,28 +234,29 @@ class CoverState:
         mc = inst.seen_csc
         pos = _column_positions(mc.indptr, new)
         rows = mc.indices[pos]
-        face_of = np.repeat(new, np.diff(mc.indptr)[new])
+        face_of = np.repeat(new, inst.views_per_face[new])
         self.gain -= np.bincount(rows, mesh.face_areas[face_of], minlength=len(self.gain))
-        self.overlap += np.bincount(rows, minlength=len(self.overlap))
-        self.fresh -= np.bincount(rows, minlength=len(self.fresh))
+        hits = np.bincount(rows, minlength=len(self.overlap))
+        self.overlap += hits
+        self.fresh -= hits
 
-        touched = mesh.face_edges[new].ravel()
-        edges, added = np.unique(touched, return_counts=True)
+        edges, added = np.unique(mesh.face_edges[new].ravel(), return_counts=True)
         lengths, n = mesh.edge_lengths[edges], mesh.edge_face_count[edges]
         before = self.edge_counts[edges]
         after = before + added
-        self.length += float(np.sum(lengths * (on_boundary(after, n).astype(float) - on_boundary(before, n))))
-
-        q = _column_positions(inst.view_edges.indptr, edges)
-        which = np.repeat(np.arange(len(edges)), np.diff(inst.view_edges.indptr)[edges])
-        old = lengths[which] * (on_boundary(before[which] + self._k[q], n[which]).astype(float)
-                                - on_boundary(before[which], n[which]))
-        decrement, counts = np.unique(inst.view_edge_positions[pos].ravel(), return_counts=True)
-        self._k[decrement] -= counts
-        new_contrib = lengths[which] * (on_boundary(after[which] + self._k[q], n[which]).astype(float)
-                                        - on_boundary(after[which], n[which]))
-        rows_q = inst.view_edges.indices[q]
-        self.delta_length += np.bincount(rows_q, new_contrib - old, minlength=len(self.delta_length))
+        b_before, b_after = on_boundary(before, n), on_boundary(after, n)
+        self.length += float(lengths @ (b_after.astype(float) - b_before))
         self.edge_counts[edges] = after
+
+        # Each candidate's boundary change at an edge is len * (b(c + k) - b(c)); recompute it
+        # on the touched edges only, before and after their counts c and k change.
+        q = _column_positions(inst.view_edges.indptr, edges)
+        which = np.repeat(np.arange(len(edges)), inst.views_per_edge[edges])
+        n_q = n[which]
+        old = on_boundary(before[which] + self._k[q], n_q).astype(np.int8) - b_before[which]
+        _decrement(self._k, inst.view_edge_positions[pos].ravel())
+        new_b = on_boundary(after[which] + self._k[q], n_q).astype(np.int8) - b_after[which]
+        self.delta_length += np.bincount(inst.view_edges.indices[q], lengths[which] * (new_b - old),
+                                         minlength=len(self.delta_length))
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
         return new
