@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from importlib.metadata import entry_points
 from pathlib import Path
 
 from . import cameras as vc
@@ -197,6 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(cameras="sphere:300", width=320, height=240)
     b.add_argument("--episodes", type=int, default=2000)
     p.set_defaults(func=cmd_bench)
+
+    # Other layers add commands (``serve`` from viewplan_server) without this package importing them.
+    for entry in entry_points(group="viewplan.commands"):
+        entry.load()(sub)
     return parser
 
 

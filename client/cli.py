@@ -1,0 +1,91 @@
+"""``viewplan-client``: plan, status, result, list, cancel, health against a running server."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .api import Client, ClientError
+
+PLAN_FIELDS = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_candidates", "seconds", "optimal",
+               "lower_bound", "lp_bound", "source", "episodes", "ms_per_episode", "trace", "params", "mesh_hash",
+               "camera_hash", "view_face_counts")
+
+
+def cmd_plan(c: Client, args) -> dict:
+    mesh_id = c.upload_mesh(args.mesh)
+    job_id = c.create_job(mesh_id, method=args.method, cameras=args.cameras, width=args.width, height=args.height,
+                          yfov_deg=args.yfov, rcc=args.rcc, seed=args.seed, episodes=args.episodes,
+                          time_limit=args.time_limit, prune=args.prune)
+    if not args.wait:
+        return {"job_id": job_id}
+    job = c.wait(job_id, progress=not args.json)
+    if job["state"] != "succeeded":
+        raise ClientError("FAILED_PRECONDITION", f"job {job_id} {job['state']}: {job.get('error', '')}")
+    result = c.result(job_id)
+    out = {k: result[k] for k in PLAN_FIELDS if k in result}
+    out["job_id"] = job_id
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="viewplan-client", description="Client for the viewplan gRPC service")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--address", default="127.0.0.1:50051")
+    common.add_argument("--token", default=None)
+    common.add_argument("--json", action="store_true")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plan", parents=[common], help="upload a mesh and plan views")
+    p.add_argument("mesh")
+    p.add_argument("--method", default="greedy")
+    p.add_argument("--cameras", default="sphere:100")
+    p.add_argument("--width", type=int, default=None)
+    p.add_argument("--height", type=int, default=None)
+    p.add_argument("--yfov", type=float, default=None)
+    p.add_argument("--rcc", type=float, default=None)
+    p.add_argument("--episodes", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--time-limit", type=float, default=None)
+    p.add_argument("--prune", action="store_true")
+    p.add_argument("--wait", action="store_true", help="wait for the plan and print it")
+    for name in ("status", "result", "cancel"):
+        q = sub.add_parser(name, parents=[common])
+        q.add_argument("job")
+    sub.add_parser("list", parents=[common])
+    sub.add_parser("health", parents=[common])
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        with Client(args.address, args.token) as c:
+            if args.command == "plan":
+                out = cmd_plan(c, args)
+            elif args.command == "status":
+                out = c.status(args.job)
+            elif args.command == "result":
+                out = c.result(args.job)
+            elif args.command == "cancel":
+                out = c.cancel(args.job)
+            elif args.command == "list":
+                out = c.list_jobs()
+            else:
+                out = {"status": c.health()}
+    except ClientError as exc:
+        print(f"viewplan-client: {exc.code}: {exc.details}", file=sys.stderr)
+        return 1
+    if args.json or args.command in ("plan", "result", "list"):
+        print(json.dumps(out))
+    elif args.command == "health":
+        print(out["status"])
+        return 0 if out["status"] == "SERVING" else 1
+    else:
+        print(f"{out['job_id']}: {out['state']} ({out['progress']['stage']} {out['progress']['fraction']:.0%})"
+              + (f" error: {out['error']}" if "error" in out else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""gRPC service for viewplan: servicer, SQLite job store, worker processes, ``viewplan serve``."""

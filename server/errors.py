@@ -1,0 +1,62 @@
+"""Domain errors -> gRPC status codes, in one place."""
+
+from __future__ import annotations
+
+import functools
+import inspect
+
+import grpc
+
+from viewplan.errors import Cancelled, InvalidInputError
+
+
+class ServiceError(Exception):
+    code = grpc.StatusCode.INTERNAL
+
+
+class NotFound(ServiceError):
+    code = grpc.StatusCode.NOT_FOUND
+
+
+class ResourceExhausted(ServiceError):
+    code = grpc.StatusCode.RESOURCE_EXHAUSTED
+
+
+class FailedPrecondition(ServiceError):
+    code = grpc.StatusCode.FAILED_PRECONDITION
+
+
+class BadRequest(ServiceError):
+    """Malformed requests that are not library input (upload framing, missing fields)."""
+
+    code = grpc.StatusCode.INVALID_ARGUMENT
+
+
+def status_of(exc: Exception) -> tuple[grpc.StatusCode, str]:
+    if isinstance(exc, ServiceError):
+        return exc.code, str(exc)
+    if isinstance(exc, InvalidInputError):
+        return grpc.StatusCode.INVALID_ARGUMENT, str(exc)  # the message starts with the field name
+    if isinstance(exc, Cancelled):
+        return grpc.StatusCode.CANCELLED, str(exc) or "cancelled"
+    return grpc.StatusCode.INTERNAL, f"{type(exc).__name__}: {exc}"
+
+
+def mapped(method):
+    """Turn exceptions raised by a servicer method (unary or streaming) into status codes."""
+    if inspect.isgeneratorfunction(method):
+        @functools.wraps(method)
+        def stream(self, request, context):
+            try:
+                yield from method(self, request, context)
+            except Exception as exc:  # noqa: BLE001 -- every error becomes a status
+                context.abort(*status_of(exc))
+        return stream
+
+    @functools.wraps(method)
+    def unary(self, request, context):
+        try:
+            return method(self, request, context)
+        except Exception as exc:  # noqa: BLE001
+            context.abort(*status_of(exc))
+    return unary

@@ -1,0 +1,134 @@
+"""``viewplan serve``: the gRPC server with health checking, reflection, optional TLS and token."""
+
+from __future__ import annotations
+
+import argparse
+import hmac
+import signal
+import sys
+import threading
+from concurrent import futures
+from pathlib import Path
+
+import grpc
+from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection
+
+from viewplan_client.v1 import viewplan_pb2 as pb
+from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
+
+from .service import ViewPlanner
+from .store import Store
+from .worker import Manager
+
+SERVICE = pb.DESCRIPTOR.services_by_name["ViewPlanner"].full_name
+OPEN_METHODS = ("/grpc.health.v1.Health/", "/grpc.reflection.")
+
+
+class TokenAuth(grpc.ServerInterceptor):
+    """Require ``authorization: Bearer <token>``; health and reflection stay open (for probes)."""
+
+    def __init__(self, token: str):
+        self._expected = f"Bearer {token}".encode()
+
+    def intercept_service(self, continuation, details):
+        if details.method.startswith(OPEN_METHODS):
+            return continuation(details)
+        given = dict(details.invocation_metadata).get("authorization", "").encode()
+        if hmac.compare_digest(given, self._expected):
+            return continuation(details)
+        handler = continuation(details)
+
+        def deny(request, context):
+            context.abort(grpc.StatusCode.UNAUTHENTICATED, "missing or wrong bearer token")
+
+        if handler is None:
+            return None
+        if handler.request_streaming and handler.response_streaming:
+            return grpc.stream_stream_rpc_method_handler(deny)
+        if handler.request_streaming:
+            return grpc.stream_unary_rpc_method_handler(deny)
+        if handler.response_streaming:
+            return grpc.unary_stream_rpc_method_handler(deny)
+        return grpc.unary_unary_rpc_method_handler(deny)
+
+
+def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
+          tls_key=None, token=None, max_queued=64, threads=16) -> int:
+    store = Store(data_dir)
+    recovered = store.recover()
+    manager = Manager(store, workers)
+    interceptors = [TokenAuth(token)] if token else []
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=threads), interceptors=interceptors,
+                         options=[("grpc.max_receive_message_length", 4 << 20),
+                                  ("grpc.max_send_message_length", 4 << 20)])
+    pb_grpc.add_ViewPlannerServicer_to_server(ViewPlanner(store, manager, max_mesh_mb, max_queued), server)
+    health_servicer = health.HealthServicer()
+    health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
+    reflection.enable_server_reflection((SERVICE, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
+    if tls_cert or tls_key:
+        if not (tls_cert and tls_key):
+            print("viewplan serve: --tls-cert and --tls-key go together", file=sys.stderr)
+            return 2
+        creds = grpc.ssl_server_credentials([(Path(tls_key).read_bytes(), Path(tls_cert).read_bytes())])
+        port = server.add_secure_port(address, creds)
+    else:
+        port = server.add_insecure_port(address)
+    if port == 0:
+        print(f"viewplan serve: cannot bind {address}", file=sys.stderr)
+        return 1
+    manager.start()
+    server.start()
+    for name in ("", SERVICE):
+        health_servicer.set(name, health_pb2.HealthCheckResponse.SERVING)
+    host = address.rsplit(":", 1)[0]
+    print(f"viewplan serve: listening on {host}:{port} (data {data_dir}, {workers} workers"
+          f"{', re-queued ' + str(len(recovered)) + ' interrupted jobs' if recovered else ''})", flush=True)
+
+    done = threading.Event()
+
+    def shutdown(signum, frame):
+        for name in ("", SERVICE):
+            health_servicer.set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
+        done.set()
+
+    signal.signal(signal.SIGTERM, shutdown)
+    signal.signal(signal.SIGINT, shutdown)
+    done.wait()
+    server.stop(grace=10).wait()  # in-flight RPCs drain
+    manager.stop()  # running jobs go back to the queue for the next start
+    print("viewplan serve: stopped", flush=True)
+    return 0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--address", default="127.0.0.1:50051", help="host:port (loopback by default)")
+    p.add_argument("--data-dir", default="viewplan-data")
+    p.add_argument("--workers", type=int, default=1, help="jobs run at once, one process each")
+    p.add_argument("--max-mesh-mb", type=float, default=256.0)
+    p.add_argument("--max-queued", type=int, default=64)
+    p.add_argument("--tls-cert", default=None)
+    p.add_argument("--tls-key", default=None)
+    p.add_argument("--token", default=None, help="require 'authorization: Bearer TOKEN'")
+
+
+def run(args) -> int:
+    return serve(args.address, args.data_dir, args.workers, args.max_mesh_mb, args.tls_cert, args.tls_key,
+                 args.token, args.max_queued)
+
+
+def register(subparsers) -> None:
+    """Hook for the ``viewplan`` CLI (entry point group ``viewplan.commands``)."""
+    p = subparsers.add_parser("serve", help="run the gRPC service")
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="viewplan serve")
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,197 @@
+"""Persistent state: one SQLite database plus content-addressed files under the data dir.
+
+Every state change is one transaction; files are written to a temporary name and renamed,
+so a crash never leaves a half-written mesh or result behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED = "queued", "running", "succeeded", "failed", "cancelled"
+TERMINAL = (SUCCEEDED, FAILED, CANCELLED)
+MAX_ATTEMPTS = 3
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meshes (
+    id TEXT PRIMARY KEY, filename TEXT NOT NULL, size INTEGER NOT NULL,
+    faces INTEGER NOT NULL, vertices INTEGER NOT NULL, created REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS jobs (
+    id TEXT PRIMARY KEY, state TEXT NOT NULL, spec TEXT NOT NULL, progress TEXT NOT NULL,
+    error TEXT NOT NULL DEFAULT '', created REAL NOT NULL, updated REAL NOT NULL,
+    attempts INTEGER NOT NULL DEFAULT 0, cancel INTEGER NOT NULL DEFAULT 0);
+CREATE INDEX IF NOT EXISTS jobs_state ON jobs(state, created);
+"""
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class Store:
+    """Jobs and meshes. Safe to open from several processes (WAL, short transactions)."""
+
+    def __init__(self, data_dir):
+        self.root = Path(data_dir)
+        for sub in ("meshes", "results", "cache", "uploads"):
+            (self.root / sub).mkdir(parents=True, exist_ok=True)
+        self.db_path = self.root / "viewplan.sqlite3"
+        with self._connect() as db:
+            db.executescript(_SCHEMA)
+
+    def _connect(self) -> sqlite3.Connection:
+        db = sqlite3.connect(self.db_path, timeout=30, isolation_level=None)
+        db.execute("PRAGMA journal_mode=WAL")
+        db.execute("PRAGMA synchronous=FULL")
+        db.row_factory = sqlite3.Row
+        return _Closing(db)
+
+    # -- meshes
+    def mesh_path(self, mesh_id: str, filename: str) -> Path:
+        return self.root / "meshes" / f"{mesh_id}{Path(filename).suffix.lower()}"
+
+    def get_mesh(self, mesh_id: str) -> dict | None:
+        with self._connect() as db:
+            row = db.execute("SELECT * FROM meshes WHERE id = ?", (mesh_id,)).fetchone()
+        return dict(row) if row else None
+
+    def add_mesh(self, mesh_id: str, filename: str, size: int, faces: int, vertices: int) -> None:
+        with self._connect() as db:
+            db.execute("INSERT OR IGNORE INTO meshes VALUES (?, ?, ?, ?, ?, ?)",
+                       (mesh_id, filename, size, faces, vertices, time.time()))
+
+    # -- jobs
+    def create_job(self, spec: dict, max_queued: int) -> dict | None:
+        """Insert a queued job; None when the queue already holds ``max_queued`` jobs."""
+        now = time.time()
+        job_id = uuid.uuid4().hex
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            (queued,) = db.execute("SELECT COUNT(*) FROM jobs WHERE state = ?", (QUEUED,)).fetchone()
+            if queued >= max_queued:
+                db.execute("ROLLBACK")
+                return None
+            db.execute("INSERT INTO jobs (id, state, spec, progress, created, updated) VALUES (?, ?, ?, ?, ?, ?)",
+                       (job_id, QUEUED, json.dumps(spec), json.dumps({"stage": "queued"}), now, now))
+            db.execute("COMMIT")
+        return self.get_job(job_id)
+
+    def get_job(self, job_id: str) -> dict | None:
+        with self._connect() as db:
+            row = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return _job(row) if row else None
+
+    def list_jobs(self) -> list[dict]:
+        with self._connect() as db:
+            return [_job(r) for r in db.execute("SELECT * FROM jobs ORDER BY created")]
+
+    def claim_next(self) -> dict | None:
+        """Move the oldest queued job to running (one transaction) and return it."""
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            row = db.execute("SELECT * FROM jobs WHERE state = ? ORDER BY created LIMIT 1", (QUEUED,)).fetchone()
+            if row is None:
+                db.execute("ROLLBACK")
+                return None
+            db.execute("UPDATE jobs SET state = ?, attempts = attempts + 1, updated = ? WHERE id = ?",
+                       (RUNNING, time.time(), row["id"]))
+            db.execute("COMMIT")
+        return self.get_job(row["id"])
+
+    def set_progress(self, job_id: str, progress: dict) -> bool:
+        """Record progress; returns True when a cancel was requested."""
+        with self._connect() as db:
+            db.execute("UPDATE jobs SET progress = ?, updated = ? WHERE id = ? AND state = ?",
+                       (json.dumps(progress), time.time(), job_id, RUNNING))
+            row = db.execute("SELECT cancel FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return bool(row and row["cancel"])
+
+    def finish(self, job_id: str, state: str, error: str = "", result: dict | None = None) -> None:
+        """End a running job; the result file is in place before the state says so."""
+        if result is not None:
+            atomic_write(self.result_path(job_id), json.dumps(result).encode())
+        progress = {"stage": "done", "fraction": 1.0} if state == SUCCEEDED else None
+        with self._connect() as db:
+            if progress is None:
+                db.execute("UPDATE jobs SET state = ?, error = ?, updated = ? WHERE id = ? AND state IN (?, ?)",
+                           (state, error, time.time(), job_id, RUNNING, QUEUED))
+            else:
+                db.execute("UPDATE jobs SET state = ?, error = ?, progress = ?, updated = ? "
+                           "WHERE id = ? AND state IN (?, ?)",
+                           (state, error, json.dumps(progress), time.time(), job_id, RUNNING, QUEUED))
+
+    def request_cancel(self, job_id: str) -> dict | None:
+        """Queued jobs are cancelled at once; running ones are flagged and stop at their next check."""
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            db.execute("UPDATE jobs SET cancel = 1, updated = ? WHERE id = ?", (time.time(), job_id))
+            db.execute("UPDATE jobs SET state = ?, error = 'cancelled by request', updated = ? "
+                       "WHERE id = ? AND state = ?", (CANCELLED, time.time(), job_id, QUEUED))
+            db.execute("COMMIT")
+        return self.get_job(job_id)
+
+    def recover(self) -> list[str]:
+        """After a crash: running jobs go back to the queue, or fail after MAX_ATTEMPTS tries."""
+        notes = []
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            for row in db.execute("SELECT id, attempts, cancel FROM jobs WHERE state = ?", (RUNNING,)).fetchall():
+                if row["cancel"]:
+                    db.execute("UPDATE jobs SET state = ?, error = 'cancelled by request' WHERE id = ?",
+                               (CANCELLED, row["id"]))
+                elif row["attempts"] >= MAX_ATTEMPTS:
+                    db.execute("UPDATE jobs SET state = ?, error = ? WHERE id = ?",
+                               (FAILED, f"interrupted {row['attempts']} times (server stopped while running)",
+                                row["id"]))
+                else:
+                    db.execute("UPDATE jobs SET state = ?, progress = ?, error = ? WHERE id = ?",
+                               (QUEUED, json.dumps({"stage": "queued"}),
+                                "re-queued: the server stopped while this job ran", row["id"]))
+                notes.append(row["id"])
+            db.execute("COMMIT")
+        return notes
+
+    def result_path(self, job_id: str) -> Path:
+        return self.root / "results" / f"{job_id}.json"
+
+    def visibility_path(self, job_id: str) -> Path:
+        return self.root / "results" / f"{job_id}.npz"
+
+    def result(self, job_id: str) -> dict:
+        return json.loads(self.result_path(job_id).read_text())
+
+
+def _job(row) -> dict:
+    d = dict(row)
+    d["spec"], d["progress"] = json.loads(d["spec"]), json.loads(d["progress"])
+    d["cancel"] = bool(d["cancel"])
+    return d
+
+
+class _Closing:
+    """sqlite3.Connection as a context manager that also closes (the stdlib one only commits)."""
+
+    def __init__(self, db: sqlite3.Connection):
+        self._db = db
+
+    def __enter__(self) -> sqlite3.Connection:
+        return self._db
+
+    def __exit__(self, *exc) -> None:
+        self._db.close()

@@ -1,0 +1,237 @@
+"""A real gRPC server on a loopback port, real worker processes, a real SQLite file."""
+
+import hashlib
+import itertools
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+import trimesh
+
+import viewplan_client as vcl
+from viewplan import cameras as vc
+from viewplan import mesh as vm
+from viewplan import planners
+from viewplan import visibility as vv
+from viewplan.coverage import Instance
+from viewplan_client.v1 import viewplan_pb2 as pb
+from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
+
+
+class Server:
+    def __init__(self, data_dir, *extra):
+        self.proc = subprocess.Popen([sys.executable, "-m", "viewplan_server", "--address", "127.0.0.1:0",
+                                      "--data-dir", str(data_dir), *extra],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        line = self.proc.stdout.readline()
+        match = re.search(r"listening on (127\.0\.0\.1:\d+)", line)
+        assert match, line
+        self.address = match.group(1)
+        self.first_line = line
+
+    def stop(self, sig=signal.SIGTERM):
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            self.proc.wait(timeout=30)
+
+
+@pytest.fixture
+def server(tmp_path):
+    s = Server(tmp_path / "data", "--workers", "2")
+    yield s
+    s.stop()
+
+
+@pytest.fixture(scope="module")
+def mesh_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("m") / "ico.ply"
+    trimesh.creation.icosphere(subdivisions=3).export(path, encoding="ascii")
+    return path
+
+
+SMALL = dict(cameras="sphere:20", width=96, height=72)
+
+
+def test_upload_in_chunks_job_to_completion_matches_the_library(server, mesh_file):
+    with vcl.Client(server.address) as c:
+        assert c.health() == "SERVING"
+        mesh_id = c.upload_mesh(mesh_file, chunk_size=16 * 1024)  # many chunks
+        assert mesh_id == hashlib.sha256(mesh_file.read_bytes()).hexdigest()
+        assert c.upload_mesh(mesh_file) == mesh_id  # same content, same id
+        job = c.create_job(mesh_id, method="alternating", **SMALL)
+        assert c.wait(job)["state"] == "succeeded"
+        res = c.result(job, include_visibility=True)
+    mesh = vm.load(mesh_file)
+    vis = vv.compute(mesh, vc.generate("sphere:20", mesh, 96, 72))
+    local = planners.plan(Instance(mesh, vis.seen()), "alternating", 1.0)
+    assert res["views"] == local.views and res["lambdas"] == local.lambdas
+    assert res["coverage"] == pytest.approx(local.coverage)
+    assert np.array_equal(res["visibility"]["vis_indices"], vis.pixels.indices)
+    assert res["view_face_counts"] == vis.faces_per_view()[local.views].tolist()
+
+
+def test_eight_concurrent_clients(server, mesh_file):
+    results, errors = {}, []
+
+    def client(k):
+        try:
+            with vcl.Client(server.address) as c:
+                mesh_id = c.upload_mesh(mesh_file)
+                job = c.create_job(mesh_id, method="greedy" if k % 2 else "textbook-greedy", **SMALL)
+                results[k] = (c.wait(job)["state"], c.result(job)["n_views"])
+        except Exception as exc:  # noqa: BLE001
+            errors.append(exc)
+
+    threads = [threading.Thread(target=client, args=(k,)) for k in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=240)
+    assert not errors and len(results) == 8
+    assert all(state == "succeeded" and n > 0 for state, n in results.values())
+
+
+def test_cancel_stops_a_long_training_job(server, mesh_file):
+    with vcl.Client(server.address) as c:
+        job = c.create_job(c.upload_mesh(mesh_file), method="td", episodes=10_000_000, **SMALL)
+        deadline = time.time() + 120
+        while c.status(job)["progress"].get("stage") != "planning" and time.time() < deadline:
+            time.sleep(0.2)
+        watched = list(itertools.islice(c.watch(job), 3))
+        assert any(e["progress"]["episode"] > 0 for e in watched)  # progress events carry the episode
+        t = time.time()
+        c.cancel(job)
+        while c.status(job)["state"] not in ("cancelled", "failed") and time.time() - t < 10:
+            time.sleep(0.1)
+        assert c.status(job)["state"] == "cancelled" and time.time() - t < 5
+        with pytest.raises(vcl.FailedPrecondition):
+            c.result(job)
+
+
+def raw_upload(address, data, filename, sha=None, size=None):
+    stub = pb_grpc.ViewPlannerStub(__import__("grpc").insecure_channel(address))
+    head = pb.MeshHeader(filename=filename, total_size=len(data) if size is None else size,
+                         sha256=sha or hashlib.sha256(data).hexdigest())
+    return stub.UploadMesh(iter([pb.UploadMeshRequest(header=head), pb.UploadMeshRequest(chunk=data)]))
+
+
+def test_bad_input_gets_invalid_argument_and_the_server_stays_healthy(server, mesh_file, tmp_path):
+    import grpc
+
+    nan = tmp_path / "nan.obj"
+    nan.write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n")
+    with vcl.Client(server.address) as c:
+        with pytest.raises(vcl.InvalidArgument, match="not finite"):
+            c.upload_mesh(nan)
+        mesh_id = c.upload_mesh(mesh_file)
+        with pytest.raises(vcl.InvalidArgument, match="empty"):
+            c.create_job(mesh_id, cameras=[])
+        with pytest.raises(vcl.InvalidArgument, match="empty"):
+            c.create_job(mesh_id, cameras=[], method="greedy")
+        with pytest.raises(vcl.InvalidArgument, match="rcc"):
+            c.create_job(mesh_id, rcc=1.5, **SMALL)
+        with pytest.raises(vcl.InvalidArgument, match="method"):
+            c.create_job(mesh_id, method="nope", **SMALL)
+        with pytest.raises(vcl.NotFound):
+            c.create_job("0" * 64, **SMALL)
+        with pytest.raises(vcl.NotFound):
+            c.status("missing")
+        data = mesh_file.read_bytes()
+        with pytest.raises(grpc.RpcError) as err:
+            raw_upload(server.address, data, "x.ply", sha=hashlib.sha256(b"other").hexdigest())
+        assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "sha256" in err.value.details()
+        with pytest.raises(grpc.RpcError) as err:
+            raw_upload(server.address, data[:100], "x.ply", size=len(data))
+        assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "truncated" in err.value.details()
+        assert c.health() == "SERVING"
+        assert c.upload_mesh(mesh_file) == mesh_id  # the stored mesh is untouched
+        assert c.wait(c.create_job(mesh_id, **SMALL))["state"] == "succeeded"
+
+
+def test_kill_9_then_restart_loses_nothing(tmp_path, mesh_file):
+    data = tmp_path / "data"
+    s = Server(data, "--workers", "1")
+    with vcl.Client(s.address) as c:
+        mesh_id = c.upload_mesh(mesh_file)
+        done = c.create_job(mesh_id, **SMALL)
+        assert c.wait(done)["state"] == "succeeded"
+        before = c.result(done)
+        running = c.create_job(mesh_id, method="sarsa", episodes=3000, **SMALL)
+        deadline = time.time() + 120
+        while c.status(running)["state"] != "running" and time.time() < deadline:
+            time.sleep(0.1)
+    s.stop(signal.SIGKILL)
+    s = Server(data, "--workers", "1")
+    try:
+        assert "re-queued 1" in s.first_line
+        with vcl.Client(s.address) as c:
+            assert c.result(done) == before
+            job = c.wait(running, timeout=300)
+            assert job["state"] == "succeeded" and job["attempts"] == 2
+            assert c.result(running)["n_views"] > 0
+    finally:
+        s.stop()
+
+
+def test_token_auth(tmp_path, mesh_file):
+    s = Server(tmp_path / "data", "--token", "s3cret")
+    try:
+        with vcl.Client(s.address) as c:
+            assert c.health() == "SERVING"  # probes need no token
+            with pytest.raises(vcl.Unauthenticated):
+                c.list_jobs()
+            with pytest.raises(vcl.Unauthenticated):
+                c.upload_mesh(mesh_file)
+        with vcl.Client(s.address, token="wrong") as c, pytest.raises(vcl.Unauthenticated):
+            c.list_jobs()
+        with vcl.Client(s.address, token="s3cret") as c:
+            assert c.list_jobs() == []
+    finally:
+        s.stop()
+
+
+def test_sigterm_drains_and_requeues(tmp_path, mesh_file):
+    data = tmp_path / "data"
+    s = Server(data)
+    with vcl.Client(s.address) as c:
+        job = c.create_job(c.upload_mesh(mesh_file), method="td", episodes=10_000_000, **SMALL)
+        while c.status(job)["state"] != "running":
+            time.sleep(0.1)
+    s.stop(signal.SIGTERM)
+    assert s.proc.returncode == 0
+    s = Server(data)
+    try:
+        with vcl.Client(s.address) as c:
+            st = c.status(job)
+            assert st["state"] in ("queued", "running") and "re-queued" in st.get("error", "")
+            c.cancel(job)
+    finally:
+        s.stop()
+
+
+def test_client_cli_plan_and_status(server, mesh_file):
+    base = [sys.executable, "-m", "viewplan_client.cli"]
+    r = subprocess.run(base + ["plan", str(mesh_file), "--address", server.address, "--method", "greedy",
+                               "--cameras", "sphere:20", "--width", "96", "--height", "72", "--wait", "--json"],
+                       capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["coverage"] >= 1 - 1e-9 and doc["n_views"] == len(doc["views"]) and "job_id" in doc
+    r = subprocess.run(base + ["status", doc["job_id"], "--address", server.address, "--json"],
+                       capture_output=True, text=True, timeout=60)
+    assert json.loads(r.stdout)["state"] == "succeeded"
+    r = subprocess.run(base + ["plan", str(mesh_file), "--address", server.address, "--rcc", "1.5"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "INVALID_ARGUMENT" in r.stderr
+
+
+def test_client_imports_without_the_renderer():
+    code = "import sys, viewplan_client; assert 'pyrender' not in sys.modules and 'OpenGL' not in sys.modules"
+    assert subprocess.run([sys.executable, "-c", code], env={**os.environ}).returncode == 0
