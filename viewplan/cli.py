@@ -13,6 +13,7 @@ from . import mesh as vm
 from . import visibility as vv
 from .coverage import Instance
 from .errors import InvalidInputError, ViewplanError
+from .report.experiments import FIG8_RCCS, TABLE_METHODS
 
 
 def progress_bar(desc: str, total: int | None = None, unit: str = "view"):
@@ -143,6 +144,12 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from .report import experiments
+
+    return experiments.run(args)
+
+
 def cmd_bench(args) -> int:
     from . import bench
 
@@ -181,6 +188,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="viewplan-demo")
     p.add_argument("--episodes", type=int, default=300)
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("report", help="Table 1 and Figures 5, 7, 8 of the paper on a set of meshes")
+    p.add_argument("inputs", nargs="+", help="mesh files or folders of meshes")
+    p.add_argument("--out", required=True)
+    add_visibility_options(p)
+    p.set_defaults(cameras="sphere:300", width=320, height=240)
+    p.add_argument("--rcc", type=float, default=1.0)
+    p.add_argument("--episodes", type=int, default=2000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--methods", nargs="+", default=list(TABLE_METHODS))
+    p.add_argument("--time-limit", type=float, default=60.0, help="exact solver, Table 1")
+    p.add_argument("--fig8-rccs", type=float, nargs="*", default=list(FIG8_RCCS))
+    p.add_argument("--fig8-episodes", type=int, default=300)
+    p.add_argument("--fig8-time-limit", type=float, default=10.0)
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("bench", help="print speed figures")
     bsub = p.add_subparsers(dest="what", required=True)

@@ -90,3 +90,37 @@ def multiplicity_render(mesh: Mesh, seen, views: list[int], path, **kw) -> Path:
     several = np.where(counts[:, None] > 1, [0.85, 0.2, 0.2], UNCOVERED)
     colors = np.where(counts[:, None] == 1, [0.2, 0.75, 0.3], several)
     return render_faces(mesh, colors, path, **kw)
+
+
+def frusta(cameras: Cameras, views: list[int], depth: float) -> np.ndarray:
+    """(k, 5, 3) apex and four far corners of each selected camera's view pyramid."""
+    out = []
+    for v in views:
+        r = cameras.rotation(v)
+        h = np.tan(0.5 * cameras.yfov[v]) * depth
+        w = h * cameras.width / cameras.height
+        corners = [(-w, -h), (w, -h), (w, h), (-w, h)]
+        out.append([cameras.position[v]] + [cameras.position[v] + r @ np.array([x, y, -depth]) for x, y in corners])
+    return np.asarray(out)
+
+
+def export_coverage_scene(mesh: Mesh, seen, cameras: Cameras, views: list[int], path) -> Path:
+    """A .glb with the mesh coloured by covering camera and each selected camera's frustum."""
+    import trimesh
+
+    owner = face_owner(mesh, seen, views)
+    colors = palette(max(len(views), 1))
+    face_colors = np.where(owner[:, None] >= 0, colors[np.maximum(owner, 0)], UNCOVERED)
+    tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    tm.visual.face_colors = np.c_[face_colors * 255, np.full(mesh.n_faces, 255)].astype(np.uint8)
+    scene = trimesh.Scene({"coverage": tm})
+    _, radius = mesh.bounding_sphere
+    pyramid = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]])
+    for k, corners in enumerate(frusta(cameras, views, 0.3 * radius)):
+        f = trimesh.Trimesh(corners, pyramid, process=False)
+        f.visual.face_colors = np.r_[colors[k] * 255, 160].astype(np.uint8)
+        scene.add_geometry(f, geom_name=f"camera_{views[k]}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scene.export(path)
+    return path

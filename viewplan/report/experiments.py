@@ -1,0 +1,269 @@
+"""``viewplan report``: the paper's Table 1 and Figures 5, 7 and 8 on any set of meshes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import cameras as vc
+from .. import mesh as vm
+from .. import planners
+from .. import visibility as vv
+from ..coverage import Instance
+from ..errors import ViewplanError
+from . import pictures
+
+TABLE_METHODS = ("greedy", "alternating", "sarsa", "watkins-q", "td", "textbook-greedy", "exact")
+LABELS = {"greedy": "Greedy", "alternating": "Alternating-λ", "sarsa": "SARSA", "watkins-q": "Watkins-Q",
+          "td": "TD", "textbook-greedy": "Textbook greedy", "exact": "Exact (best plan)"}
+FIG8_RCCS = (1.0, 0.98, 0.96, 0.94, 0.92)
+MESH_SUFFIXES = vm.SUPPORTED_SUFFIXES
+
+
+@dataclass
+class MeshResult:
+    name: str
+    candidates: int = 0
+    faces: int = 0
+    views: dict = field(default_factory=dict)  # method -> n_views
+    seconds: dict = field(default_factory=dict)  # method -> planning seconds
+    ms_per_episode: dict = field(default_factory=dict)
+    sources: dict = field(default_factory=dict)
+    histories: dict = field(default_factory=dict)  # agent -> views per episode
+    lower_bound: int | None = None
+    lp_bound: float | None = None
+    optimal: bool | None = None
+    by_rcc: dict = field(default_factory=dict)  # rcc -> {method: n_views}
+    error: str = ""
+
+
+def expand(inputs) -> list[Path]:
+    out = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            out += sorted(f for f in p.iterdir() if f.suffix.lower() in MESH_SUFFIXES)
+        else:
+            out.append(p)
+    return out
+
+
+def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
+    """All methods on one mesh; returns the numbers and what the pictures need."""
+    res = MeshResult(path.stem)
+    try:
+        mesh = vm.load(path)
+        cams = vc.generate(args.cameras, mesh, args.width, args.height, args.yfov)
+        vis = vv.cached(mesh, cams, vv.Settings(args.min_pixels), progress=log.views(path.stem))
+    except ViewplanError as exc:
+        res.error = str(exc)
+        return res, None
+    inst = Instance(mesh, vis.seen())
+    res.candidates, res.faces = len(cams), mesh.n_faces
+    plans = {}
+    for method in args.methods:
+        log.status(f"{path.stem}: {method}")
+        opts = {}
+        if method in planners.AGENTS:
+            opts = {"episodes": args.episodes, "seed": args.seed, "callback": log.episode(method, args.episodes)}
+        p = planners.plan(inst, method, args.rcc, time_limit=args.time_limit, **opts)
+        plans[method] = p
+        res.views[method], res.seconds[method] = p.n_views, p.seconds
+        if method in planners.AGENTS:
+            res.ms_per_episode[method] = p.params["ms_per_episode"]
+            res.sources[method] = p.source
+            res.histories[method] = list(log.last_agent.history)
+        if method == "exact":
+            res.lower_bound, res.lp_bound, res.optimal = p.lower_bound, p.lp_bound, p.optimal
+    for rcc in args.fig8_rccs:
+        row = {}
+        for method in args.methods:
+            if rcc == args.rcc:
+                row[method] = res.views[method]
+                continue
+            log.status(f"{path.stem}: {method} at RCC {rcc}")
+            opts = {"episodes": args.fig8_episodes, "seed": args.seed} if method in planners.AGENTS else {}
+            row[method] = planners.plan(inst, method, rcc, time_limit=args.fig8_time_limit, **opts).n_views
+        res.by_rcc[rcc] = row
+    best = min(plans.values(), key=lambda p: p.n_views)
+    return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy")}
+
+
+def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
+    mesh, seen, cams, best = ctx["mesh"], ctx["vis"].seen(), ctx["cams"], ctx["best"]
+    folder = out / "meshes"
+    pictures.coverage_render(mesh, seen, cams, best.views, folder / f"{res.name}_coverage.png", size=(640, 480))
+    if ctx["greedy"] is not None:
+        pictures.multiplicity_render(mesh, seen, ctx["greedy"].views, folder / f"{res.name}_greedy_overlap.png",
+                                     size=(640, 480))
+    pictures.export_coverage_scene(mesh, seen, cams, best.views, folder / f"{res.name}_coverage.glb")
+
+
+def write_table(out: Path, results: list[MeshResult], methods) -> None:
+    ok = [r for r in results if not r.error]
+    rows = [("Candidate cameras", [r.candidates for r in ok])]
+    for m in methods:
+        rows.append((LABELS[m], [r.views.get(m) for r in ok]))
+    if "exact" in methods:
+        rows.append(("Proven lower bound", [r.lower_bound for r in ok]))
+        rows.append(("Optimal", ["yes" if r.optimal else "no" for r in ok]))
+    agents = [m for m in methods if m in planners.AGENTS]
+    for m in agents:
+        rows.append((f"{LABELS[m]} ms/episode", [_fmt(r.ms_per_episode.get(m)) for r in ok]))
+    for m in agents:
+        rows.append((f"{LABELS[m]} plan source", [r.sources.get(m) for r in ok]))
+    rows.append(("Planning time, greedy (s)", [_fmt(r.seconds.get("greedy"), 3) for r in ok]))
+    names = [r.name for r in ok]
+    with open(out / "table.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["row"] + names)
+        for label, values in rows:
+            w.writerow([label] + ["" if v is None else v for v in values])
+    plan_rows = {LABELS[m] for m in methods}
+    lines = ["| | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for label, values in rows:
+        cells = ["" if v is None else str(v) for v in values]
+        if label in plan_rows:
+            for k, r in enumerate(ok):
+                if r.views.get(_method_of(label)) == min(r.views.values()):
+                    cells[k] = f"**{cells[k]}**"
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    failed = [r for r in results if r.error]
+    if failed:
+        lines += ["", "Skipped: " + "; ".join(f"{r.name} ({r.error})" for r in failed)]
+    (out / "table.md").write_text("\n".join(lines) + "\n\nBold: fewest views on that mesh.\n")
+
+
+def _method_of(label: str) -> str:
+    return next(m for m, lab in LABELS.items() if lab == label)
+
+
+def _fmt(x, digits=2):
+    return None if x is None else round(float(x), digits)
+
+
+def write_figures(out: Path, results: list[MeshResult], methods) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in results if not r.error]
+    agents = [m for m in methods if m in planners.AGENTS]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for m in agents:
+        curves = [np.asarray(r.histories[m], float) for r in ok if r.histories.get(m)]
+        if not curves:
+            continue
+        n = min(len(c) for c in curves)
+        mean = np.mean([c[:n] for c in curves], axis=0)
+        w = max(1, n // 50)
+        ax.plot(np.arange(w - 1, n), np.convolve(mean, np.ones(w) / w, mode="valid"), label=LABELS[m])
+    greedy = [r.views["greedy"] for r in ok if "greedy" in r.views]
+    if greedy:
+        ax.axhline(np.mean(greedy), color="k", ls="--", lw=1, label="Greedy")
+    ax.set(xlabel="training episode", ylabel="views (mean over meshes, moving average)",
+           title="Figure 7: convergence")
+    ax.legend()
+    fig.savefig(out / "fig7_convergence.png", dpi=130, bbox_inches="tight")
+    plt.close(fig)
+
+    rccs = sorted({rcc for r in ok for rcc in r.by_rcc}, reverse=True)
+    if rccs:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for m in methods:
+            ys = [np.mean([r.by_rcc[rcc][m] for r in ok if rcc in r.by_rcc]) for rcc in rccs]
+            ax.plot(rccs, ys, "o-", label=LABELS[m])
+        ax.set(xlabel="RCC", ylabel="views (mean over meshes)", title="Figure 8: views vs RCC")
+        ax.invert_xaxis()
+        ax.legend()
+        fig.savefig(out / "fig8_views_vs_rcc.png", dpi=130, bbox_inches="tight")
+        plt.close(fig)
+
+
+class Log:
+    """Progress on stderr: one bar over meshes, one over the current step."""
+
+    def __init__(self, total: int):
+        from tqdm import tqdm
+
+        self._tqdm = tqdm
+        self.bar = tqdm(total=total, desc="meshes", unit="mesh", file=sys.stderr, position=0)
+        self.step = None
+        self.last_agent = None
+
+    def status(self, text: str) -> None:
+        self.bar.set_postfix_str(text)
+
+    def _inner(self, desc, total, unit):
+        if self.step is not None:
+            self.step.close()
+        self.step = self._tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, position=1, leave=False)
+        return self.step
+
+    def views(self, name):
+        def update(done, total):
+            if done == 1:
+                self._inner(f"{name}: rendering", total, "view")
+            self.step.update(1)
+        return update
+
+    def episode(self, method, total):
+        bar = self._inner(method, total, "ep")
+
+        def update(agent):
+            self.last_agent = agent
+            bar.update(1)
+            if agent.episodes_done % 200 == 0:
+                bar.set_postfix(views=agent.history[-1], best=len(agent.best_views))
+        return update
+
+    def close(self):
+        if self.step is not None:
+            self.step.close()
+        self.bar.close()
+
+
+def run(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = expand(args.inputs)
+    for m in args.methods:
+        planners.parse_method(m)
+    start = time.perf_counter()
+    log = Log(len(paths))
+    results = []
+    for path in paths:
+        res, ctx = run_mesh(path, args, log)
+        if ctx is not None:
+            write_pictures(out, res, ctx)
+        else:
+            print(f"viewplan report: skipped {path.name}: {res.error}", file=sys.stderr)
+        results.append(res)
+        (out / "results.json").write_text(json.dumps([_public(r) for r in results], indent=1))
+        log.bar.update(1)
+    log.close()
+    write_table(out, results, args.methods)
+    write_figures(out, results, args.methods)
+    meta = {"command": " ".join(["viewplan", *sys.argv[1:]]), "seconds": time.perf_counter() - start,
+            "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}",
+            "episodes": args.episodes, "rcc": args.rcc, "cameras": args.cameras,
+            "resolution": f"{args.width}x{args.height}", "time_limit": args.time_limit}
+    (out / "run.json").write_text(json.dumps(meta, indent=1))
+    print(f"report: {len(results)} meshes ({sum(1 for r in results if r.error)} skipped) in {meta['seconds']:.0f} s "
+          f"-> {out}/table.md")
+    return 0
+
+
+def _public(r: MeshResult) -> dict:
+    d = dict(r.__dict__)
+    d.pop("histories")
+    d["by_rcc"] = {str(k): v for k, v in r.by_rcc.items()}
+    return d
