@@ -15,6 +15,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from ._kernels import cover_faces
 from .mesh import Mesh
 
 
@@ -121,14 +122,6 @@ class Instance:
         return k
 
     @cached_property
-    def views_per_face(self) -> np.ndarray:
-        return np.diff(self.seen_csc.indptr)
-
-    @cached_property
-    def views_per_edge(self) -> np.ndarray:
-        return np.diff(self.view_edges.indptr)
-
-    @cached_property
     def view_edge_positions(self) -> np.ndarray:
         """(nnz(seen), 3) int64: for each nonzero of ``seen_csc`` (by face), where its 3 edges sit in
         ``view_edges.data``."""
@@ -158,24 +151,6 @@ class Instance:
         return CoverState(self)
 
 
-def _decrement(values: np.ndarray, positions: np.ndarray) -> None:
-    """values[p] -= 1 for every p in positions, repeats included."""
-    if 16 * len(positions) > len(values):  # dense pass beats ufunc.at's per-element cost
-        values -= np.bincount(positions, minlength=len(values)).astype(values.dtype)
-    else:
-        np.subtract.at(values, positions, 1)
-
-
-def _column_positions(indptr: np.ndarray, columns: np.ndarray) -> np.ndarray:
-    """All data positions of the given CSC columns, concatenated."""
-    starts, stops = indptr[columns], indptr[columns + 1]
-    lengths = stops - starts
-    if lengths.sum() == 0:
-        return np.zeros(0, dtype=np.int64)
-    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
-    return np.arange(lengths.sum(), dtype=np.int64) + offsets
-
-
 class CoverState:
     """The covered set X and, for every candidate v, the area gain and boundary change of X ∪ F_v.
 
@@ -195,6 +170,7 @@ class CoverState:
         start = instance.initial
         self.gain, self.fresh = start["gain"].copy(), start["fresh"].copy()
         self.delta_length, self._k = start["delta_length"].copy(), start["k"].copy()
+        self._edge_mark = np.zeros(len(mesh.edges), dtype=np.int8)
 
     @property
     def coverage(self) -> float:
@@ -231,32 +207,10 @@ class CoverState:
         self.covered[new] = True
         self.area += float(mesh.face_areas[new].sum())
 
-        mc = inst.seen_csc
-        pos = _column_positions(mc.indptr, new)
-        rows = mc.indices[pos]
-        face_of = np.repeat(new, inst.views_per_face[new])
-        self.gain -= np.bincount(rows, mesh.face_areas[face_of], minlength=len(self.gain))
-        hits = np.bincount(rows, minlength=len(self.overlap))
-        self.overlap += hits
-        self.fresh -= hits
-
-        edges, added = np.unique(mesh.face_edges[new].ravel(), return_counts=True)
-        lengths, n = mesh.edge_lengths[edges], mesh.edge_face_count[edges]
-        before = self.edge_counts[edges]
-        after = before + added
-        b_before, b_after = on_boundary(before, n), on_boundary(after, n)
-        self.length += float(lengths @ (b_after.astype(float) - b_before))
-        self.edge_counts[edges] = after
-
-        # Each candidate's boundary change at an edge is len * (b(c + k) - b(c)); recompute it
-        # on the touched edges only, before and after their counts c and k change.
-        q = _column_positions(inst.view_edges.indptr, edges)
-        which = np.repeat(np.arange(len(edges)), inst.views_per_edge[edges])
-        n_q = n[which]
-        old = on_boundary(before[which] + self._k[q], n_q).astype(np.int8) - b_before[which]
-        _decrement(self._k, inst.view_edge_positions[pos].ravel())
-        new_b = on_boundary(after[which] + self._k[q], n_q).astype(np.int8) - b_after[which]
-        self.delta_length += np.bincount(inst.view_edges.indices[q], lengths[which] * (new_b - old),
-                                         minlength=len(self.delta_length))
+        mc, ve = inst.seen_csc, inst.view_edges
+        self.length += cover_faces(new, mesh.face_areas, mesh.face_edges, mesh.edge_lengths, mesh.edge_face_count,
+                                   self.edge_counts, mc.indptr, mc.indices, self._k, inst.view_edge_positions,
+                                   ve.indptr, ve.indices, self.gain, self.overlap, self.fresh, self.delta_length,
+                                   self._edge_mark)
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
         return new
