@@ -145,3 +145,27 @@ def test_plots_are_written(tmp_path):
     planners.plan(inst, "sarsa", 1.0, episodes=20, seed=0, plots=tmp_path)
     assert (tmp_path / "sarsa_learning_curve.png").stat().st_size > 1000
     assert (tmp_path / "sarsa_returns.png").stat().st_size > 1000
+
+
+def test_sparse_trace_equals_the_dense_trace():
+    rng = np.random.default_rng(0)
+    net = MLP(n_inputs=20, hidden=6, seed=0)
+    e, dense = net.trace(), np.zeros_like(net.theta)
+    theta0 = net.theta.copy()
+    for _ in range(30):
+        active = np.sort(rng.choice(20, size=rng.integers(1, 5), replace=False))
+        assert e.add_gradient(active) == pytest.approx(net.add_gradient(active, dense))
+        op = rng.integers(3)
+        if op == 0:
+            e.decay(0.5)
+            dense *= 0.5
+        elif op == 1:
+            step = rng.normal() * 0.01
+            before = net.theta.copy()
+            e.apply(step)
+            assert np.allclose(net.theta, before + step * dense)
+        else:
+            e.reset()
+            dense[:] = 0
+        assert np.allclose(e.dense(), dense)
+    assert not np.array_equal(net.theta, theta0)

@@ -1,8 +1,8 @@
 """``viewplan bench rl``: ms per training episode, sparse network vs a naive dense reference.
 
 Both run the same agents on the same memoised environment in this process; the reference
-only swaps the network for one that builds the dense input vector and the dense gradient,
-as a direct transcription of eq. 4-5 would.
+only swaps the network for one that builds the dense input vector, the dense gradient and a
+dense trace vector, as a direct transcription of eq. 4-5 and the algorithm boxes would.
 """
 
 from __future__ import annotations
@@ -17,8 +17,30 @@ from .mlp import MLP
 from .planning import make_agent
 
 
+class DenseTrace:
+    """e as a full parameter vector, updated with dense vector operations."""
+
+    def __init__(self, net: DenseMLP):
+        self.net, self.e = net, np.zeros_like(net.theta)
+
+    def reset(self):
+        self.e[:] = 0.0
+
+    def add_gradient(self, active):
+        return self.net.add_gradient(active, self.e)
+
+    def decay(self, factor):
+        self.e *= factor
+
+    def apply(self, step):
+        self.net.theta += step * self.e
+
+
 class DenseMLP(MLP):
     """Same network, computed densely: W @ x over all D inputs and outer(g, x) gradients."""
+
+    def trace(self):
+        return DenseTrace(self)
 
     def _dense(self, active):
         x = np.zeros(self.n_inputs)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from .agent import Agent
 
 
@@ -14,20 +12,20 @@ class Sarsa(Agent):
         cfg, env, net = self.config, self.env, self.net
         s = self.random_start()
         views, lambdas = list(s), []
-        e = np.zeros_like(net.theta)
+        e = net.trace()  # e <- 0
         r = -1.0
         a, _ = self.epsilon_greedy(s)
         while True:
-            delta = r - net.add_gradient(self.x(s, a), e)  # e <- e + ∇q(s, a); δ <- r - q(s, a)
+            delta = r - e.add_gradient(self.x(s, a))  # e <- e + ∇q(s, a); δ <- r - q(s, a)
             if env.terminal(s):
-                net.theta += cfg.learning_rate * delta * e
+                e.apply(cfg.learning_rate * delta)
                 break
             s_next = env.step(s, a)
             views += [v for v in s_next if v not in s]
             lambdas.append(cfg.lambdas[a])
             a_next, _ = self.epsilon_greedy(s_next)  # on-policy: the action actually taken next
             delta += self.q(s_next, a_next)  # δ <- δ + q(s', a')
-            net.theta += cfg.learning_rate * delta * e
-            e *= cfg.trace  # always decay, never cut
+            e.apply(cfg.learning_rate * delta)
+            e.decay(cfg.trace)  # always decay, never cut
             s, a = s_next, a_next
         self.finish_episode(views, lambdas)

@@ -24,18 +24,18 @@ class TD(Agent):
         cfg, env, net = self.config, self.env, self.net
         s = self.random_start()
         views, lambdas = list(s), []
-        e = np.zeros_like(net.theta)
+        e = net.trace()  # e <- 0
         r = -1.0
         while True:
-            delta = r - net.add_gradient(self.x(s), e)  # e <- e + ∇v(s); δ <- r - v(s)
+            delta = r - e.add_gradient(self.x(s))  # e <- e + ∇v(s); δ <- r - v(s)
             if env.terminal(s):
-                net.theta += cfg.learning_rate * delta * e
+                e.apply(cfg.learning_rate * delta)
                 break
             s_next, k = self.best_successor(s)  # s <- argmax_{s' ∈ S} v(s')
             views += [v for v in s_next if v not in s]
             lambdas.append(cfg.lambdas[k])
             s = s_next
             delta += self.v(s)  # δ <- δ + v(s)
-            net.theta += cfg.learning_rate * delta * e
-            e *= cfg.trace  # e <- μ_e e
+            e.apply(cfg.learning_rate * delta)
+            e.decay(cfg.trace)  # e <- μ_e e
         self.finish_episode(views, lambdas)

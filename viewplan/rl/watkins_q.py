@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from .agent import Agent
 
 
@@ -14,26 +12,26 @@ class WatkinsQ(Agent):
         cfg, env, net = self.config, self.env, self.net
         s = self.random_start()  # c <- random view point; s <- {c}
         views, lambdas = list(s), []
-        e = np.zeros_like(net.theta)  # e <- 0
+        e = net.trace()  # e <- 0
         r = -1.0
         a, _ = self.epsilon_greedy(s)
         while True:
             # e <- e + ∇q(θ, s, λ*); δ <- r - q(θ, s, λ*)   (one forward pass gives both)
-            delta = r - net.add_gradient(self.x(s, a), e)
+            delta = r - e.add_gradient(self.x(s, a))
             if env.terminal(s):
                 # As printed, a terminal state still gets target r = -1: values are -(views), a
                 # constant offset that leaves every argmax unchanged.
-                net.theta += cfg.learning_rate * delta * e
+                e.apply(cfg.learning_rate * delta)
                 break
             s_next = env.step(s, a)  # c <- NBV(λ*); s <- s ∪ {c}
             views += [v for v in s_next if v not in s]
             lambdas.append(cfg.lambdas[a])
             s = s_next
             delta += max(self.q(s, b) for b in range(len(cfg.lambdas)))  # δ <- δ + max_λ q(θ, s, λ)
-            net.theta += cfg.learning_rate * delta * e  # θ <- θ + α δ e
+            e.apply(cfg.learning_rate * delta)  # θ <- θ + α δ e
             a, explored = self.epsilon_greedy(s)
             if explored:
-                e[:] = 0.0  # exploratory action: cut the trace (Watkins)
+                e.reset()  # exploratory action: cut the trace (Watkins)
             else:
-                e *= cfg.trace  # e <- μ_e e
+                e.decay(cfg.trace)  # e <- μ_e e
         self.finish_episode(views, lambdas)
