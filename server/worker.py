@@ -89,9 +89,6 @@ def run_job(data_dir: str, job_id: str) -> None:
             plan.mesh_hash, plan.camera_hash = mesh.hash, cams.hash
             result = plan.to_dict()
             result["view_face_counts"] = counts[plan.views].tolist()
-            if name in planners.AGENTS:
-                result["episodes"] = plan.params["episodes"]
-                result["ms_per_episode"] = plan.params["ms_per_episode"]
         store.finish(job_id, st.SUCCEEDED, result=result)
     except Cancelled:
         store.finish(job_id, st.CANCELLED, "cancelled by request")

@@ -75,6 +75,9 @@ def test_cli_visibility_then_plan_json(tmp_path, box_file):
         for key in ("method", "views", "coverage", "rcc", "n_views", "n_candidates", "seconds"):
             assert key in doc
         assert doc["coverage"] >= 1.0 - 1e-9 and doc["n_views"] == len(doc["views"])
+        if method == "td":
+            assert doc["episodes"] == 20 and doc["ms_per_episode"] > 0 and doc["source"] in (
+                "policy", "best-episode", "greedy")
         if method == "exact":
             assert doc["optimal"] is True and doc["lower_bound"] == doc["n_views"]
 

@@ -70,13 +70,11 @@ def cmd_visibility(args) -> int:
 
 
 def _agent_options(args) -> dict:
-    opts = {}
+    opts = {"progress": True}  # episodes, current and best views on stderr
     for key in ("episodes", "seed", "model", "plots"):
         value = getattr(args, key, None)
         if value is not None:
             opts[key] = value
-    if getattr(args, "no_progress", False) is False and getattr(args, "episodes", None) is not None:
-        opts["progress"] = True
     return opts
 
 

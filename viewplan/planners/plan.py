@@ -41,7 +41,9 @@ class Plan:
     optimal: bool | None = None
     lower_bound: int | None = None
     lp_bound: float | None = None
-    source: str | None = None
+    source: str | None = None  # agents: which of policy | best-episode | greedy won
+    episodes: int | None = None
+    ms_per_episode: float | None = None
     trace: list[str] = field(default_factory=list)
     params: dict = field(default_factory=dict)
     mesh_hash: str = ""

@@ -132,6 +132,7 @@ def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int |
     source, views, lambdas = min(candidates, key=lambda c: len(c[1]))  # first wins ties: policy first
     out = Plan(method=method, views=list(views), coverage=coverage_of(instance, views), rcc=rcc,
                n_candidates=instance.n_views, lambdas=list(lambdas), source=source,
+               episodes=agent.episodes_done, ms_per_episode=ms,
                params={**agent.config.to_dict(), "start": how, "episodes": agent.episodes_done,
                        "ms_per_episode": ms, "nbv_cache_hit_rate": agent.env.hit_rate,
                        "policy_views": len(pviews), "greedy_views": g.n_views},
