@@ -110,7 +110,7 @@ def test_cancel_stops_a_long_training_job(server, mesh_file):
         c.cancel(job)
         while c.status(job)["state"] not in ("cancelled", "failed") and time.time() - t < 10:
             time.sleep(0.1)
-        assert c.status(job)["state"] == "cancelled" and time.time() - t < 5
+        assert c.status(job)["state"] == "cancelled" and time.time() - t < 3
         with pytest.raises(vcl.FailedPrecondition):
             c.result(job)
 
@@ -235,3 +235,11 @@ def test_client_cli_plan_and_status(server, mesh_file):
 def test_client_imports_without_the_renderer():
     code = "import sys, viewplan_client; assert 'pyrender' not in sys.modules and 'OpenGL' not in sys.modules"
     assert subprocess.run([sys.executable, "-c", code], env={**os.environ}).returncode == 0
+
+
+def test_a_mesh_far_above_the_message_limit_uploads(server, tmp_path):
+    path = tmp_path / "big.ply"
+    trimesh.creation.icosphere(subdivisions=7).export(path)  # ~6 MB, above the 4 MiB message limit
+    assert path.stat().st_size > 5 << 20
+    with vcl.Client(server.address) as c:
+        assert c.upload_mesh(path) == hashlib.sha256(path.read_bytes()).hexdigest()

@@ -103,3 +103,13 @@ def test_cli_bad_input_is_a_clear_error(tmp_path, box_file, args, needle, capsys
     filled = [a.format(box=box_file, nan=nan, empty=empty) for a in args]
     assert main(filled + ["--width", "32", "--height", "24"]) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_top_level_plan_api(tmp_path, box_file, monkeypatch):
+    import viewplan
+
+    monkeypatch.setenv("VIEWPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    p = viewplan.plan(box_file, "exact", cameras="sphere:12", width=48, height=36)
+    assert p.optimal and p.coverage >= 1 - 1e-9 and len(p.mesh_hash) == 64
+    q = viewplan.plan(vm.load(box_file), "greedy", cameras="sphere:12", width=48, height=36)
+    assert q.n_views >= p.n_views and q.camera_hash == p.camera_hash
