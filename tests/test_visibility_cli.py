@@ -34,7 +34,9 @@ def test_npz_round_trip_is_readable_with_numpy_alone(tmp_path):
     vv.save(vis, path)
     z = np.load(path)
     assert z["vis_indptr"].shape == (7,) and z["faces"].shape == (m.n_faces, 3)
-    assert np.array_equal(vv.load(path).pixels.toarray(), vis.pixels.toarray())
+    back = vv.load(path)
+    assert np.array_equal(back.pixels.toarray(), vis.pixels.toarray())
+    assert back.cameras.hash == vis.cameras.hash and back.mesh.hash == m.hash
 
 
 def test_thresholds_and_limits(tmp_path):

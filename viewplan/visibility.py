@@ -194,6 +194,10 @@ def load(path) -> Visibility:
     mesh = from_arrays(d["vertices"], d["faces"], name=str(d.get("mesh_name", Path(path).stem)))
     cameras = cam.make(d["cam_position"], d["cam_forward"], d["cam_up"], d["yfov"], d["znear"], d["zfar"],
                        int(d["width"]), int(d["height"]))
+    if np.allclose(cameras.forward, d["cam_forward"], atol=1e-12) and np.allclose(cameras.up, d["cam_up"], atol=1e-12):
+        # already normalised: keep the stored bits, so the camera hash survives the round trip
+        cameras = cam.Cameras(*(np.asarray(d[k], dtype=np.float64) for k in ("cam_position", "cam_forward", "cam_up")),
+                              cameras.yfov, cameras.znear, cameras.zfar, cameras.width, cameras.height)
     v, f = len(cameras), mesh.n_faces
     indptr, indices = d["vis_indptr"], d["vis_indices"]
     if indptr.shape != (v + 1,) or indptr[0] != 0 or indptr[-1] != len(indices) or len(indices) != len(
