@@ -7,6 +7,9 @@ cd "$(dirname "$0")/.."
 need=()
 dpkg -s libosmesa6 >/dev/null 2>&1 || need+=(libosmesa6)
 python3 -c 'import venv, ensurepip' >/dev/null 2>&1 || need+=(python3-venv python3-pip)
+if [ "${1:-}" = "--dev" ]; then
+    command -v openssl >/dev/null 2>&1 || need+=(openssl)  # the TLS test makes a throwaway certificate
+fi
 if [ ${#need[@]} -gt 0 ]; then
     if [ "$(id -u)" -ne 0 ]; then
         echo "setup: missing ${need[*]}; run as root or: sudo apt-get install -y ${need[*]}" >&2

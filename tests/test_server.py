@@ -243,3 +243,18 @@ def test_a_mesh_far_above_the_message_limit_uploads(server, tmp_path):
     assert path.stat().st_size > 5 << 20
     with vcl.Client(server.address) as c:
         assert c.upload_mesh(path) == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_tls(tmp_path, mesh_file):
+    key, cert = tmp_path / "key.pem", tmp_path / "cert.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out",
+                    str(cert), "-days", "1", "-subj", "/CN=localhost", "-addext", "subjectAltName=IP:127.0.0.1"],
+                   check=True, capture_output=True)
+    s = Server(tmp_path / "data", "--tls-cert", str(cert), "--tls-key", str(key))
+    try:
+        with vcl.Client(s.address, root_certificates=cert.read_bytes()) as c:
+            assert c.upload_mesh(mesh_file) == hashlib.sha256(mesh_file.read_bytes()).hexdigest()
+        with vcl.Client(s.address, timeout=5) as plain, pytest.raises(vcl.ClientError):
+            plain.list_jobs()  # a plaintext client cannot talk to the TLS port
+    finally:
+        s.stop()
