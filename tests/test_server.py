@@ -258,3 +258,13 @@ def test_tls(tmp_path, mesh_file):
             plain.list_jobs()  # a plaintext client cannot talk to the TLS port
     finally:
         s.stop()
+
+
+def test_reflection_lists_the_service(server):
+    import grpc
+    from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
+
+    stub = reflection_pb2_grpc.ServerReflectionStub(grpc.insecure_channel(server.address))
+    reply = next(stub.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")])))
+    names = {s.name for s in reply.list_services_response.service}
+    assert {"viewplan.v1.ViewPlanner", "grpc.health.v1.Health"} <= names

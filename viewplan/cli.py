@@ -71,7 +71,7 @@ def cmd_visibility(args) -> int:
 
 def _agent_options(args) -> dict:
     opts = {"progress": True}  # episodes, current and best views on stderr
-    for key in ("episodes", "seed", "model", "plots"):
+    for key in ("episodes", "seed", "model", "plots", "start"):
         value = getattr(args, key, None)
         if value is not None:
             opts[key] = value
@@ -176,6 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--plots", default=None, help="write learning-curve plots to this folder")
         p.set_defaults(func=func)
         if name == "plan":
+            p.add_argument("--start", choices=("rollout", "value"), default=None,
+                           help="agents' start view: best rollout over all starts, or the paper's highest value")
             p.add_argument("--time-limit", type=float, default=60.0, help="seconds for the exact solver")
             p.add_argument("--prune", action="store_true", help="drop views whose removal keeps the RCC")
             p.add_argument("--json", action="store_true")
