@@ -45,11 +45,14 @@ class MeshResult:
 
 
 def expand(inputs) -> list[Path]:
+    """Mesh files from files and folders; a folder's meshes go smallest file first, so a long run
+    has most meshes done early."""
     out = []
     for item in inputs:
         p = Path(item)
         if p.is_dir():
-            out += sorted(f for f in p.iterdir() if f.suffix.lower() in MESH_SUFFIXES)
+            out += sorted((f for f in p.iterdir() if f.suffix.lower() in MESH_SUFFIXES),
+                          key=lambda f: (f.stat().st_size, f.name))
         else:
             out.append(p)
     return out
@@ -247,11 +250,12 @@ def run(args) -> int:
         else:
             print(f"viewplan report: skipped {path.name}: {res.error}", file=sys.stderr)
         results.append(res)
+        # rewritten after every mesh, so an interrupted run still leaves a usable report
         (out / "results.json").write_text(json.dumps([_public(r) for r in results], indent=1))
+        write_table(out, results, args.methods)
+        write_figures(out, results, args.methods)
         log.bar.update(1)
     log.close()
-    write_table(out, results, args.methods)
-    write_figures(out, results, args.methods)
     meta = {"command": " ".join(["viewplan", *sys.argv[1:]]), "seconds": time.perf_counter() - start,
             "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}",
             "episodes": args.episodes, "rcc": args.rcc, "cameras": args.cameras,
@@ -264,6 +268,5 @@ def run(args) -> int:
 
 def _public(r: MeshResult) -> dict:
     d = dict(r.__dict__)
-    d.pop("histories")
     d["by_rcc"] = {str(k): v for k, v in r.by_rcc.items()}
     return d
