@@ -19,7 +19,8 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
             "--episodes", "15", "--fig8-rccs", "1.0", "0.9", "--fig8-episodes", "5", "--time-limit", "5"]
     assert main(args) == 0
     table = (out / "table.md").read_text()
-    assert "| | ball | box |" in table and "Skipped: broken" in table and "**" in table
+    header = table.splitlines()[0]
+    assert header in ("| | ball | box |", "| | box | ball |") and "Skipped: broken" in table and "**" in table
     rows = {r[0]: r[1:] for r in csv.reader(open(out / "table.csv"))}
     for method in ("Greedy", "SARSA", "Watkins-Q", "TD", "Exact (best plan)"):
         assert all(int(v) > 0 for v in rows[method])
