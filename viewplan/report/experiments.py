@@ -174,7 +174,8 @@ def write_figures(out: Path, results: list[MeshResult], methods) -> None:
         ax.axhline(np.mean(greedy), color="k", ls="--", lw=1, label="Greedy")
     ax.set(xlabel="training episode", ylabel="views (mean over meshes, moving average)",
            title="Figure 7: convergence")
-    ax.legend()
+    if ax.lines:
+        ax.legend()
     fig.savefig(out / "fig7_convergence.png", dpi=130, bbox_inches="tight")
     plt.close(fig)
 
