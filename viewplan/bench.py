@@ -54,14 +54,10 @@ def _instance(args) -> Instance:
     if args.input is None:
         import trimesh
 
-        mesh = vm.from_trimesh(trimesh.creation.icosphere(subdivisions=6, radius=1.0), "icosphere-6")
-        base = mesh.n_faces
-        # ~100K faces: an icosphere (81,920) plus a bumpy second sphere inside a torus-like shell
-        extra = trimesh.creation.icosphere(subdivisions=5, radius=0.4)
-        extra.apply_translation([1.6, 0, 0])
-        mesh = vm.from_trimesh(trimesh.util.concatenate([trimesh.Trimesh(mesh.vertices, mesh.faces), extra]),
-                               "two-spheres")
-        assert mesh.n_faces > base
+        # 102,400 faces: two spheres (81,920 + 20,480 faces) that partly hide each other
+        big = trimesh.creation.icosphere(subdivisions=6, radius=1.0)
+        small = trimesh.creation.icosphere(subdivisions=5, radius=0.4).apply_translation([1.6, 0, 0])
+        mesh = vm.from_trimesh(trimesh.util.concatenate([big, small]), "two-spheres")
         cams = vc.generate(args.cameras, mesh, args.width, args.height, args.yfov)
         vis = vv.cached(mesh, cams)
     else:
