@@ -32,6 +32,11 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
         assert (out / name).stat().st_size > 100
     scene = trimesh.load(out / "meshes" / "box_coverage.glb")
     assert "coverage" in scene.geometry and any(k.startswith("camera_") for k in scene.geometry)
+    merged = tmp_path / "merged"
+    assert main(["report", "--from-results", str(out / "results.json"), str(out / "results.json"),
+                 "--out", str(merged)]) == 0
+    assert (merged / "table.md").read_text() == table
+    assert (merged / "fig7_convergence.png").stat().st_size > 100
     # a re-run reuses the cached visibility
     cached = sorted((tmp_path / "cache" / "visibility").iterdir())
     assert main(args) == 0

@@ -145,6 +145,10 @@ def cmd_demo(args) -> int:
 def cmd_report(args) -> int:
     from .report import experiments
 
+    if args.from_results:
+        return experiments.merge(args)
+    if not args.inputs:
+        raise InvalidInputError("give mesh files or folders, or --from-results", "inputs")
     return experiments.run(args)
 
 
@@ -190,8 +194,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("report", help="Table 1 and Figures 5, 7, 8 of the paper on a set of meshes")
-    p.add_argument("inputs", nargs="+", help="mesh files or folders of meshes")
+    p.add_argument("inputs", nargs="*", help="mesh files or folders of meshes")
     p.add_argument("--out", required=True)
+    p.add_argument("--from-results", nargs="+", default=None, metavar="RESULTS_JSON",
+                   help="only rebuild table and figures from earlier runs' results.json")
     add_visibility_options(p)
     p.set_defaults(cameras="sphere:300", width=320, height=240)
     p.add_argument("--rcc", type=float, default=1.0)

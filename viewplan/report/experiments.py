@@ -267,6 +267,25 @@ def run(args) -> int:
     return 0
 
 
+def merge(args) -> int:
+    """Rebuild table and figures from saved ``results.json`` files (e.g. of runs split across cores)."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results, seen = [], set()
+    for path in args.from_results:
+        for d in json.loads(Path(path).read_text()):
+            if d["name"] in seen:
+                continue
+            seen.add(d["name"])
+            d["by_rcc"] = {float(k): v for k, v in d["by_rcc"].items()}
+            results.append(MeshResult(**d))
+    (out / "results.json").write_text(json.dumps([_public(r) for r in results], indent=1))
+    write_table(out, results, args.methods)
+    write_figures(out, results, args.methods)
+    print(f"report: merged {len(results)} meshes from {len(args.from_results)} files -> {out}/table.md")
+    return 0
+
+
 def _public(r: MeshResult) -> dict:
     d = dict(r.__dict__)
     d["by_rcc"] = {str(k): v for k, v in r.by_rcc.items()}
