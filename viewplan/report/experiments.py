@@ -185,7 +185,9 @@ def write_figures(out: Path, results: list[MeshResult], methods) -> None:
         for m in methods:
             ys = [np.mean([r.by_rcc[rcc][m] for r in ok if rcc in r.by_rcc]) for rcc in rccs]
             ax.plot(rccs, ys, "o-", label=LABELS[m])
-        ax.set(xlabel="RCC", ylabel="views (mean over meshes)", title="Figure 8: views vs RCC")
+        # log scale: the last percent of area can cost most of the views
+        ax.set(xlabel="RCC", ylabel="views (mean over meshes, log scale)", title="Figure 8: views vs RCC",
+               yscale="log")
         ax.invert_xaxis()
         ax.legend()
         fig.savefig(out / "fig8_views_vs_rcc.png", dpi=130, bbox_inches="tight")
