@@ -113,3 +113,15 @@ def test_exact_reports_bound_under_a_tiny_time_limit():
     assert p.lower_bound <= p.n_views
     assert planners.meets(coverage_of(inst, p.views), 1.0)
     assert np.isfinite(p.lp_bound)
+
+
+def test_multistart_greedy_is_the_best_greedy_rollout_over_starts():
+    for seed in range(3):
+        inst = random_instance(seed, views=10)
+        m = planners.plan(inst, "multistart-greedy", 1.0)
+        assert m.n_views <= planners.plan(inst, "greedy", 1.0).n_views
+        for start in range(inst.n_views):
+            state = inst.state()
+            state.add(start)
+            assert m.n_views <= len(greedy.run(inst, 1.0, lambda k: 0.0, state=state)[0].chosen)
+        assert planners.meets(coverage_of(inst, m.views), 1.0)

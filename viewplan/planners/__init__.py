@@ -2,13 +2,16 @@
 
 Methods: ``greedy`` (NBV(0) from an empty start), ``alternating`` (greedy first step, then
 λ = 1, 0, 1, ...), ``lambda-greedy:λ`` (fixed λ), ``textbook-greedy`` (largest new area, no
-overlap rule), ``exact`` (HiGHS with reductions), and the learning agents ``sarsa``,
-``watkins-q``, ``td`` (see :mod:`viewplan.rl`).
+overlap rule), ``multistart-greedy`` (NBV(0) from the best single-view start), ``exact``
+(HiGHS with reductions), and the learning agents ``sarsa``, ``watkins-q``, ``td`` (see
+:mod:`viewplan.rl`).
 """
 
 from __future__ import annotations
 
 import time
+
+import numpy as np
 
 from ..coverage import Instance
 from ..errors import InvalidInputError
@@ -16,7 +19,7 @@ from . import exact, greedy
 from .plan import Plan, check_rcc, meets
 from .prune import coverage_of, prune
 
-HEURISTICS = ("greedy", "alternating", "textbook-greedy")
+HEURISTICS = ("greedy", "alternating", "textbook-greedy", "multistart-greedy")
 AGENTS = ("sarsa", "watkins-q", "td")
 METHODS = HEURISTICS + ("lambda-greedy:λ", "exact") + AGENTS
 
@@ -54,6 +57,15 @@ def heuristic(instance: Instance, method: str, rcc: float) -> Plan:
     elif name == "textbook-greedy":
         state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0, overlap_rule=False)
         lambdas = None
+    elif name == "multistart-greedy":
+        # NBV(0) from every single-view start, as the agents' rollouts do: separates what the
+        # agents gain from choosing λ from what they gain from choosing the start
+        runs = []
+        for view in np.flatnonzero(np.diff(instance.seen.indptr) > 0):
+            start_state = instance.state()
+            start_state.add(int(view))
+            runs.append(greedy.run(instance, rcc, lambda k: 0.0, state=start_state))
+        state, lambdas, trace = min(runs, key=lambda r: len(r[0].chosen))
     else:
         raise InvalidInputError(f"{method!r} is not a greedy-family method", "method")
     return Plan(method=method, views=list(state.chosen), coverage=state.coverage, rcc=rcc,

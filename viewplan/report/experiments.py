@@ -22,7 +22,8 @@ from . import pictures
 
 TABLE_METHODS = ("greedy", "alternating", "sarsa", "watkins-q", "td", "textbook-greedy", "exact")
 LABELS = {"greedy": "Greedy", "alternating": "Alternating-λ", "sarsa": "SARSA", "watkins-q": "Watkins-Q",
-          "td": "TD", "textbook-greedy": "Textbook greedy", "exact": "Exact (best plan)"}
+          "td": "TD", "textbook-greedy": "Textbook greedy", "multistart-greedy": "Multi-start greedy",
+          "exact": "Exact (best plan)"}
 FIG8_RCCS = (1.0, 0.98, 0.96, 0.94, 0.92)
 MESH_SUFFIXES = vm.SUPPORTED_SUFFIXES
 
