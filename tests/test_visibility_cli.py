@@ -69,6 +69,7 @@ def test_cli_visibility_then_plan_json(tmp_path, box_file):
     out = tmp_path / "vis.npz"
     r = run_cli("visibility", box_file, "--cameras", "sphere:20", "--width", "64", "--height", "48", "--out", out)
     assert r.returncode == 0, r.stderr
+    assert "0 degenerate" in r.stdout and "0 border" in r.stdout
     for method in ("greedy", "alternating", "exact", "td"):
         extra = ["--episodes", "20"] if method == "td" else []
         r = run_cli("plan", out, "--method", method, "--json", *extra)

@@ -98,13 +98,6 @@ class Cameras:
         d = np.stack([xx.ravel(), yy.ravel(), -np.ones(w * h)], axis=1) @ self.rotation(i).T
         return self.position[i], d / np.linalg.norm(d, axis=1, keepdims=True)
 
-    def subset(self, index) -> Cameras:
-        index = np.asarray(index, dtype=np.int64)
-        return Cameras(
-            self.position[index], self.forward[index], self.up[index], self.yfov[index],
-            self.znear[index], self.zfar[index], self.width, self.height,
-        )
-
 
 def make(position, forward, up=None, yfov=DEFAULT_YFOV_RAD, znear=None, zfar=None,
          width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT) -> Cameras:

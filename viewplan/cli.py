@@ -59,7 +59,11 @@ def load_input(args) -> vv.Visibility:
 
 
 def cmd_visibility(args) -> int:
-    vis = visibility_for(args, vm.load(args.mesh))
+    mesh = vm.load(args.mesh)
+    info = mesh.summary()
+    print(f"{mesh.name}: {info['faces']} faces ({info['degenerate_faces']} degenerate, never counted), "
+          f"{info['border_edges']} border and {info['non_manifold_edges']} non-manifold edges")
+    vis = visibility_for(args, mesh)
     vv.save(vis, args.out)
     per_view = vis.faces_per_view()
     inst = Instance(vis.mesh, vis.seen())

@@ -53,10 +53,6 @@ class MLP:
         """Φ, eq. 4."""
         return float(self.theta[-1] + self.w @ self.hidden_activations(active))
 
-    def values(self, actives: list[np.ndarray]) -> np.ndarray:
-        """Φ for several inputs at once."""
-        return np.array([self.value(a) for a in actives])
-
     def add_gradient(self, active: np.ndarray, out: np.ndarray, scale: float = 1.0) -> float:
         """out += scale * ∇_θ Φ (eq. 5a-5b); returns Φ. ``out`` has theta's layout."""
         sigma = self.hidden_activations(active)
