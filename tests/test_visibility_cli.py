@@ -116,3 +116,12 @@ def test_top_level_plan_api(tmp_path, box_file, monkeypatch):
     assert p.optimal and p.coverage >= 1 - 1e-9 and len(p.mesh_hash) == 64
     q = viewplan.plan(vm.load(box_file), "greedy", cameras="sphere:12", width=48, height=36)
     assert q.n_views >= p.n_views and q.camera_hash == p.camera_hash
+
+
+def test_demo_runs_end_to_end(tmp_path, monkeypatch):
+    monkeypatch.setenv("VIEWPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--episodes", "50"]) == 0
+    plans = {p["method"]: p for p in json.loads((tmp_path / "demo" / "plans.json").read_text())}
+    assert plans["td"]["n_views"] <= plans["greedy"]["n_views"]
+    assert plans["exact"]["lower_bound"] <= plans["exact"]["n_views"] <= plans["td"]["n_views"]
+    assert (tmp_path / "demo" / "coverage.png").stat().st_size > 1000

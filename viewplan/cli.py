@@ -128,12 +128,12 @@ def cmd_demo(args) -> int:
     from .report import pictures
 
     mesh = vm.builtin("two-boxes")
-    cams = vc.generate("sphere:60", mesh, 320, 240)
+    cams = vc.generate("surface:100", mesh, 320, 240)  # close-up views: greedy is measurably suboptimal
     vis = vv.cached(mesh, cams, progress=_view_progress("rendering the demo mesh"))
     inst = Instance(mesh, vis.seen())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"demo mesh '{mesh.name}': {mesh.n_faces} faces, {len(cams)} candidate views (sphere:60, 320x240)")
+    print(f"demo mesh {mesh.name!r}: {mesh.n_faces} faces, {len(cams)} candidate views (surface:100, 320x240)")
     plans = [planners.plan(inst, m, 1.0) for m in ("greedy", "alternating", "textbook-greedy", "exact")]
     plans.append(planners.plan(inst, "td", 1.0, episodes=args.episodes, seed=0))
     for p in plans:
