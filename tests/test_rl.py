@@ -80,8 +80,8 @@ def _all_lambda_runs(env):
             yield views
             continue
         for a in range(len(env.lambdas)):
-            t = env.step(s, a)
-            stack.append((t, views + [v for v in t if v not in s]))
+            t, view = env.step(s, a)
+            stack.append((t, views + [view]))
 
 
 @pytest.mark.parametrize("method", ["sarsa", "watkins-q", "td"])

@@ -34,6 +34,8 @@ class ViewPlanningEnv:
         self._next: dict[State, list] = {}  # state -> next view per action (None until computed)
         self._terminal: dict[State, bool] = {}
         self._live = instance.state()
+        self._live_set: set[int] = set()
+        self._live_key: State = ()
         self.hits = self.misses = 0
 
     def terminal(self, s: State) -> bool:
@@ -43,8 +45,8 @@ class ViewPlanningEnv:
             done = self._terminal[s] = meets(self._live.coverage, self.rcc) or not (self._live.fresh > 0).any()
         return done
 
-    def step(self, s: State, action: int) -> State:
-        """The state NBV(Λ[action]) leads to from ``s``."""
+    def view(self, s: State, action: int) -> int:
+        """The view NBV(Λ[action]) adds to ``s`` (memoised)."""
         nxt = self._next.setdefault(s, [None] * len(self.lambdas))
         view = nxt[action]
         if view is None:
@@ -53,16 +55,24 @@ class ViewPlanningEnv:
             view = nxt[action] = greedy.nbv(self._live, self.lambdas[action])[0]
         else:
             self.hits += 1
-        return tuple(sorted(s + (view,)))
+        return view
+
+    def step(self, s: State, action: int) -> tuple[State, int]:
+        """The state NBV(Λ[action]) leads to from ``s``, and the view it adds."""
+        view = self.view(s, action)
+        return tuple(sorted(s + (view,))), view
 
     def _goto(self, s: State) -> None:
-        if tuple(sorted(self._live.chosen)) == s:
+        """Bring the live cover state to ``s``: add the missing views, or replay from empty."""
+        if self._live_key == s:
             return
-        if not set(self._live.chosen) <= set(s):
-            self._live = self.instance.state()
+        if not self._live_set.issubset(s):
+            self._live, self._live_set = self.instance.state(), set()
         for v in s:
-            if v not in self._live.chosen:
+            if v not in self._live_set:
                 self._live.add(v)
+                self._live_set.add(v)
+        self._live_key = s
 
     @property
     def hit_rate(self) -> float:

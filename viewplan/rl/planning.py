@@ -52,11 +52,11 @@ def rollout(agent: Agent, start: int) -> tuple[list[int], list[float]]:
     views, lambdas = [int(start)], []
     while not env.terminal(s):
         if isinstance(agent, TD):
-            s_next, a = agent.best_successor(s)
+            s_next, a, view = agent.best_successor(s)
         else:
             a = agent.greedy_action(s)
-            s_next = env.step(s, a)
-        views += [v for v in s_next if v not in s]
+            s_next, view = env.step(s, a)
+        views.append(view)
         lambdas.append(agent.config.lambdas[a])
         s = s_next
     return views, lambdas

@@ -20,8 +20,8 @@ class Sarsa(Agent):
             if env.terminal(s):
                 e.apply(cfg.learning_rate * delta)
                 break
-            s_next = env.step(s, a)
-            views += [v for v in s_next if v not in s]
+            s_next, view = env.step(s, a)
+            views.append(view)
             lambdas.append(cfg.lambdas[a])
             a_next, _ = self.epsilon_greedy(s_next)  # on-policy: the action actually taken next
             delta += self.q(s_next, a_next)  # δ <- δ + q(s', a')

@@ -14,11 +14,12 @@ class TD(Agent):
     def v(self, s) -> float:
         return self.net.value(self.x(s))
 
-    def best_successor(self, s) -> tuple[tuple, int]:
-        """argmax over S = {s ∪ NBV(λ) : λ ∈ Λ} of v(s'); ties to the first λ."""
+    def best_successor(self, s) -> tuple[tuple, int, int]:
+        """argmax over S = {s ∪ NBV(λ) : λ ∈ Λ} of v(s'); ties to the first λ.
+        Returns the successor, the index of its λ, and the view it adds."""
         successors = [self.env.step(s, a) for a in range(len(self.config.lambdas))]
-        k = int(np.argmax([self.v(t) for t in successors]))
-        return successors[k], k
+        k = int(np.argmax([self.v(t) for t, _ in successors]))
+        return successors[k][0], k, successors[k][1]
 
     def episode(self) -> None:
         cfg, env, net = self.config, self.env, self.net
@@ -31,8 +32,8 @@ class TD(Agent):
             if env.terminal(s):
                 e.apply(cfg.learning_rate * delta)
                 break
-            s_next, k = self.best_successor(s)  # s <- argmax_{s' ∈ S} v(s')
-            views += [v for v in s_next if v not in s]
+            s_next, k, view = self.best_successor(s)  # s <- argmax_{s' ∈ S} v(s')
+            views.append(view)
             lambdas.append(cfg.lambdas[k])
             s = s_next
             delta += self.v(s)  # δ <- δ + v(s)

@@ -23,8 +23,8 @@ class WatkinsQ(Agent):
                 # constant offset that leaves every argmax unchanged.
                 e.apply(cfg.learning_rate * delta)
                 break
-            s_next = env.step(s, a)  # c <- NBV(λ*); s <- s ∪ {c}
-            views += [v for v in s_next if v not in s]
+            s_next, view = env.step(s, a)  # c <- NBV(λ*); s <- s ∪ {c}
+            views.append(view)
             lambdas.append(cfg.lambdas[a])
             s = s_next
             delta += max(self.q(s, b) for b in range(len(cfg.lambdas)))  # δ <- δ + max_λ q(θ, s, λ)
