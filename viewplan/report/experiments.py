@@ -25,7 +25,6 @@ LABELS = {"greedy": "Greedy", "alternating": "Alternating-λ", "sarsa": "SARSA",
           "td": "TD", "textbook-greedy": "Textbook greedy", "multistart-greedy": "Multi-start greedy",
           "exact": "Exact (best plan)"}
 FIG8_RCCS = (1.0, 0.98, 0.96, 0.94, 0.92)
-MESH_SUFFIXES = vm.SUPPORTED_SUFFIXES
 
 
 @dataclass
@@ -52,7 +51,7 @@ def expand(inputs) -> list[Path]:
     for item in inputs:
         p = Path(item)
         if p.is_dir():
-            out += sorted((f for f in p.iterdir() if f.suffix.lower() in MESH_SUFFIXES),
+            out += sorted((f for f in p.iterdir() if f.suffix.lower() in vm.SUPPORTED_SUFFIXES),
                           key=lambda f: (f.stat().st_size, f.name))
         else:
             out.append(p)
