@@ -1,58 +1,81 @@
-"""Translation between protobuf messages and library types / stored job records."""
+"""Typed translation between protobuf messages and library types (:class:`viewplan.spec.JobSpec`)."""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
-from viewplan import cameras as vc
-from viewplan import planners
 from viewplan.errors import CameraError, InvalidInputError
-from viewplan.mesh import Mesh
+from viewplan.spec import JobSpec
 from viewplan_client.v1 import viewplan_pb2 as pb
 
 from .errors import BadRequest
 
 STATES = {"queued": pb.JOB_STATE_QUEUED, "running": pb.JOB_STATE_RUNNING, "succeeded": pb.JOB_STATE_SUCCEEDED,
           "failed": pb.JOB_STATE_FAILED, "cancelled": pb.JOB_STATE_CANCELLED}
+#: JobSpec field -> its path in CreateJobRequest, so errors name what the client sent.
+PROTO_PATHS = {"width": "spec.intrinsics.width", "height": "spec.intrinsics.height",
+               "yfov_deg": "spec.intrinsics.yfov_deg", "cameras": "spec.cameras", "mesh": "spec.mesh_id"}
+#: Optional scalar fields copied as they are (unset: the JobSpec default).
+_OPTIONAL = ("rcc", "seed", "episodes", "min_pixels", "time_limit", "max_range", "max_incidence_deg",
+             "min_resolution")
+#: String fields whose empty value means the default.
+_STRINGS = ("method", "visibility", "start")
 
 
-def spec_from_proto(spec: pb.JobSpec) -> dict:
-    """A JSON-able job spec with defaults filled in; checks what needs no mesh."""
-    if not spec.mesh_id:
+def proto_path(field: str) -> str:
+    return PROTO_PATHS.get(field, f"spec.{field}") if field else "spec"
+
+
+@dataclass(frozen=True)
+class StoredJob:
+    """What the store keeps of a job request: the mesh it names and the library spec."""
+
+    mesh_id: str
+    spec: JobSpec
+
+    def to_dict(self) -> dict:
+        return {"mesh_id": self.mesh_id, "spec": self.spec.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StoredJob:
+        return cls(d["mesh_id"], JobSpec.from_dict(d["spec"]))
+
+
+def spec_from_proto(msg: pb.JobSpec) -> StoredJob:
+    """The request's spec with defaults filled in; checks everything that needs no mesh.
+
+    Raises
+    ------
+    InvalidInputError
+        ``field`` is the request path (``spec.intrinsics.height``, ``spec.rcc``, ...).
+    """
+    if not msg.mesh_id:
         raise BadRequest("spec.mesh_id: required")
-    which = spec.cameras.WhichOneof("source")
-    if which is None:
-        cameras = {"generator": "sphere:100"}
-    elif which == "generator":
-        cameras = {"generator": spec.cameras.generator}
-    else:
-        cameras = {"list": [_camera_dict(c) for c in spec.cameras.list.cameras]}
-        if not cameras["list"]:
+    which = msg.cameras.WhichOneof("source")
+    fields: dict = {"visibility_only": msg.visibility_only, "prune": msg.prune}
+    if which == "generator":
+        if msg.cameras.generator.lower().endswith(".json"):
+            raise CameraError("server-side camera files are not allowed; send an explicit list", "spec.cameras")
+        fields["cameras"] = msg.cameras.generator
+    elif which == "list":
+        if not msg.cameras.list.cameras:
             raise CameraError("the camera list is empty", "spec.cameras")
-    intr = spec.intrinsics
-    out = {
-        "mesh_id": spec.mesh_id,
-        "cameras": cameras,
-        "width": intr.width if intr.HasField("width") else vc.DEFAULT_WIDTH,
-        "height": intr.height if intr.HasField("height") else vc.DEFAULT_HEIGHT,
-        "yfov_deg": intr.yfov_deg if intr.HasField("yfov_deg") else vc.DEFAULT_YFOV_DEG,
-        "visibility_only": spec.visibility_only,
-        "method": spec.method or "greedy",
-        "rcc": spec.rcc if spec.HasField("rcc") else 1.0,
-        "seed": spec.seed if spec.HasField("seed") else 0,
-        "episodes": spec.episodes if spec.HasField("episodes") else None,
-        "min_pixels": spec.min_pixels if spec.HasField("min_pixels") else 1,
-        "time_limit": spec.time_limit if spec.HasField("time_limit") else 60.0,
-        "prune": spec.prune,
-    }
-    if not out["visibility_only"]:
-        planners.parse_method(out["method"])
-        out["rcc"] = planners.check_rcc(out["rcc"])
-    if not out["time_limit"] > 0:
-        raise InvalidInputError(f"must be positive, got {out['time_limit']}", "spec.time_limit")
-    if out["min_pixels"] < 1:
-        raise InvalidInputError("must be >= 1", "spec.min_pixels")
-    return out
+        fields["cameras"] = {"cameras": [_camera_dict(c) for c in msg.cameras.list.cameras]}
+    for name in ("width", "height", "yfov_deg"):
+        if msg.intrinsics.HasField(name):
+            fields[name] = getattr(msg.intrinsics, name)
+    for name in _OPTIONAL:
+        if msg.HasField(name):
+            fields[name] = getattr(msg, name)
+    for name in _STRINGS:
+        if getattr(msg, name):
+            fields[name] = getattr(msg, name)
+    try:
+        spec = JobSpec(**fields)
+    except InvalidInputError as exc:
+        raise InvalidInputError(str(exc).removeprefix(f"{exc.field}: "), proto_path(exc.field)) from None
+    return StoredJob(msg.mesh_id, spec)
 
 
 def _camera_dict(c: pb.Camera) -> dict:
@@ -69,32 +92,24 @@ def _camera_dict(c: pb.Camera) -> dict:
     return d
 
 
-def spec_to_proto(spec: dict) -> pb.JobSpec:
-    cams = spec["cameras"]
-    camera_spec = pb.CameraSpec(generator=cams["generator"]) if "generator" in cams else pb.CameraSpec(
-        list=pb.CameraList(cameras=[pb.Camera(**c) for c in cams["list"]]))
-    out = pb.JobSpec(mesh_id=spec["mesh_id"], cameras=camera_spec,
-                     intrinsics=pb.Intrinsics(width=spec["width"], height=spec["height"], yfov_deg=spec["yfov_deg"]),
-                     visibility_only=spec["visibility_only"], method=spec["method"], rcc=spec["rcc"], seed=spec["seed"],
-                     min_pixels=spec["min_pixels"], time_limit=spec["time_limit"], prune=spec["prune"])
-    if spec["episodes"] is not None:
-        out.episodes = spec["episodes"]
+def spec_to_proto(job: StoredJob) -> pb.JobSpec:
+    spec = job.spec
+    cams = spec.cameras
+    camera_spec = pb.CameraSpec(generator=cams) if isinstance(cams, str) else pb.CameraSpec(
+        list=pb.CameraList(cameras=[pb.Camera(**c) for c in cams["cameras"]]))
+    out = pb.JobSpec(mesh_id=job.mesh_id, cameras=camera_spec,
+                     intrinsics=pb.Intrinsics(width=spec.width, height=spec.height, yfov_deg=spec.yfov_deg),
+                     visibility_only=spec.visibility_only, prune=spec.prune,
+                     **{name: getattr(spec, name) for name in _STRINGS})
+    for name in _OPTIONAL:
+        if getattr(spec, name) is not None:
+            setattr(out, name, getattr(spec, name))
     return out
-
-
-def build_cameras(spec: dict, mesh: Mesh) -> vc.Cameras:
-    cams = spec["cameras"]
-    if "generator" in cams:
-        if cams["generator"].lower().endswith(".json"):
-            raise CameraError("server-side camera files are not allowed; send an explicit list", "spec.cameras")
-        return vc.generate(cams["generator"], mesh, spec["width"], spec["height"], spec["yfov_deg"])
-    return vc.from_dict({"width": spec["width"], "height": spec["height"], "yfov_deg": spec["yfov_deg"],
-                         "cameras": cams["list"]})
 
 
 def job_to_proto(job: dict) -> pb.Job:
     p = job["progress"]
-    return pb.Job(job_id=job["id"], state=STATES[job["state"]], spec=spec_to_proto(job["spec"]),
+    return pb.Job(job_id=job["id"], state=STATES[job["state"]], spec=spec_to_proto(StoredJob.from_dict(job["spec"])),
                   progress=pb.Progress(stage=p.get("stage", ""), fraction=p.get("fraction", 0.0),
                                        episode=p.get("episode", 0), current_views=p.get("current_views", 0),
                                        best_views=p.get("best_views", 0)),
@@ -108,3 +123,4 @@ def result_to_proto(result: dict) -> pb.Result:
                      n_candidates=result.get("n_candidates", 0), seconds=result.get("seconds", 0.0),
                      view_face_counts=result.get("view_face_counts", []), plan_json=json.dumps(result),
                      visibility_only=result.get("visibility_only", False))
+

@@ -53,8 +53,11 @@ class TokenAuth(grpc.ServerInterceptor):
         return grpc.unary_unary_rpc_method_handler(deny)
 
 
-def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
-          tls_key=None, token=None, max_queued=64, threads=16) -> int:
+def create_server(address="127.0.0.1:0", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
+                  tls_key=None, token=None, max_queued=64, threads=16):
+    """Build the server (not started) and bind it: returns ``(server, port, parts)`` where ``parts``
+    holds the ``store``, the job ``manager`` and the ``health`` servicer. ``127.0.0.1:0`` picks a free
+    port, as tests do. Start with :func:`start`, stop with :func:`stop`."""
     store = Store(data_dir)
     recovered = store.recover()
     manager = Manager(store, workers)
@@ -68,35 +71,52 @@ def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_me
     reflection.enable_server_reflection((SERVICE, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
     if tls_cert or tls_key:
         if not (tls_cert and tls_key):
-            print("viewplan serve: --tls-cert and --tls-key go together", file=sys.stderr)
-            return 2
+            raise ValueError("--tls-cert and --tls-key go together")
         creds = grpc.ssl_server_credentials([(Path(tls_key).read_bytes(), Path(tls_cert).read_bytes())])
         port = server.add_secure_port(address, creds)
     else:
         port = server.add_insecure_port(address)
+    return server, port, {"store": store, "manager": manager, "health": health_servicer, "recovered": recovered}
+
+
+def start(server, parts) -> None:
+    parts["manager"].start()
+    server.start()
+    for name in ("", SERVICE):
+        parts["health"].set(name, health_pb2.HealthCheckResponse.SERVING)
+
+
+def stop(server, parts, grace: float = 10.0) -> None:
+    """Report NOT_SERVING, drain in-flight RPCs, put running jobs back in the queue."""
+    for name in ("", SERVICE):
+        parts["health"].set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
+    server.stop(grace=grace).wait()
+    parts["manager"].stop()
+
+
+def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
+          tls_key=None, token=None, max_queued=64, threads=16) -> int:
+    try:
+        server, port, parts = create_server(address, data_dir, workers, max_mesh_mb, tls_cert, tls_key, token,
+                                            max_queued, threads)
+    except (ValueError, OSError) as exc:
+        print(f"viewplan serve: {exc}", file=sys.stderr)
+        return 2
     if port == 0:
         print(f"viewplan serve: cannot bind {address}", file=sys.stderr)
         return 1
-    manager.start()
-    server.start()
-    for name in ("", SERVICE):
-        health_servicer.set(name, health_pb2.HealthCheckResponse.SERVING)
+    start(server, parts)
     host = address.rsplit(":", 1)[0]
+    recovered = parts["recovered"]
     print(f"viewplan serve: listening on {host}:{port} (data {data_dir}, {workers} workers"
           f"{', re-queued ' + str(len(recovered)) + ' interrupted jobs' if recovered else ''})", flush=True)
 
     done = threading.Event()
-
-    def shutdown(signum, frame):
-        for name in ("", SERVICE):
-            health_servicer.set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
-        done.set()
-
-    signal.signal(signal.SIGTERM, shutdown)
-    signal.signal(signal.SIGINT, shutdown)
-    done.wait()
-    server.stop(grace=10).wait()  # in-flight RPCs drain
-    manager.stop()  # running jobs go back to the queue for the next start
+    signal.signal(signal.SIGTERM, lambda signum, frame: done.set())
+    signal.signal(signal.SIGINT, lambda signum, frame: done.set())
+    while not done.wait(0.5):  # a signal taken by another thread only wakes a main thread that polls
+        pass
+    stop(server, parts)
     print("viewplan serve: stopped", flush=True)
     return 0
 

@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 
 from viewplan import mesh as vm
-from viewplan.errors import MeshError
+from viewplan import pipeline
+from viewplan.errors import InvalidInputError, MeshError
 from viewplan_client.v1 import viewplan_pb2 as pb
 from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
 
@@ -67,16 +68,19 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
 
     @mapped
     def CreateJob(self, request, context):
-        spec = convert.spec_from_proto(request.spec)
-        meta = self.store.get_mesh(spec["mesh_id"])
+        job = convert.spec_from_proto(request.spec)
+        meta = self.store.get_mesh(job.mesh_id)
         if meta is None:
-            raise NotFound(f"spec.mesh_id: no mesh {spec['mesh_id']!r}; upload it first")
+            raise NotFound(f"spec.mesh_id: no mesh {job.mesh_id!r}; upload it first")
         try:
-            mesh = vm.load(self.store.mesh_path(spec["mesh_id"], meta["filename"]))
+            mesh = vm.load(self.store.mesh_path(job.mesh_id, meta["filename"]))
         except MeshError as exc:
             raise FailedPrecondition(f"stored mesh is unreadable: {exc}") from None
-        convert.build_cameras(spec, mesh)  # bad cameras fail here, not later in a worker
-        job = self.store.create_job(spec, self.max_queued)
+        try:
+            pipeline.cameras_for(job.spec, mesh)  # bad cameras fail here, not later in a worker
+        except InvalidInputError as exc:
+            raise InvalidInputError(str(exc).removeprefix(f"{exc.field}: "), convert.proto_path(exc.field)) from None
+        job = self.store.create_job(job.to_dict(), self.max_queued)
         if job is None:
             raise ResourceExhausted(f"the job queue is full ({self.max_queued} queued); retry later")
         self.manager.wake.set()

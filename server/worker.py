@@ -23,15 +23,22 @@ def _die_with_parent() -> None:
 
 
 class Reporter:
-    """Throttled progress writes that double as cancel checks."""
+    """Pipeline progress events as throttled store writes; each write doubles as a cancel check."""
 
-    def __init__(self, store: st.Store, job_id: str, episodes: int):
-        self.store, self.job_id, self.episodes = store, job_id, max(episodes, 1)
+    def __init__(self, store: st.Store, job_id: str):
+        self.store, self.job_id = store, job_id
         self._last = 0.0
 
-    def report(self, progress: dict, force: bool = False) -> None:
+    def __call__(self, event: dict) -> None:
         from viewplan.errors import Cancelled
 
+        total = max(event.get("total") or 0, 1)
+        if event["stage"] == "visibility":
+            progress, force = {"stage": "visibility", "fraction": event["done"] / total}, event["done"] in (0, total)
+        else:
+            progress = {"stage": "planning", "fraction": event["episode"] / total, "episode": event["episode"],
+                        "current_views": event["current_views"], "best_views": event["best_views"]}
+            force = event["episode"] == 0
         now = time.monotonic()
         if not force and now - self._last < 0.25:
             return
@@ -39,57 +46,26 @@ class Reporter:
         if self.store.set_progress(self.job_id, progress):
             raise Cancelled("cancelled by request")
 
-    def views(self, done: int, total: int) -> None:
-        self.report({"stage": "visibility", "fraction": done / total}, force=done == total)
-
-    def episode(self, agent) -> None:
-        self.report({"stage": "planning", "fraction": agent.episodes_done / self.episodes,
-                     "episode": agent.episodes_done, "current_views": agent.history[-1],
-                     "best_views": len(agent.best_views)})
-
 
 def run_job(data_dir: str, job_id: str) -> None:
-    """Process entry point: compute the job's visibility and plan, store the result."""
+    """Process entry point: run the job's spec through the pipeline, store the result."""
     _die_with_parent()
-    from viewplan import mesh as vm
-    from viewplan import planners
+    from viewplan import pipeline
     from viewplan import visibility as vv
-    from viewplan.coverage import Instance
     from viewplan.errors import Cancelled, InvalidInputError
-    from viewplan.rl.agent import Config
 
-    from .convert import build_cameras
+    from .convert import StoredJob
 
     store = st.Store(data_dir)
-    job = store.get_job(job_id)
-    spec = job["spec"]
-    episodes = spec["episodes"] if spec["episodes"] is not None else Config.episodes
-    reporter = Reporter(store, job_id, episodes)
+    job = StoredJob.from_dict(store.get_job(job_id)["spec"])
+    reporter = Reporter(store, job_id)
     try:
-        reporter.report({"stage": "visibility", "fraction": 0.0}, force=True)
-        meta = store.get_mesh(spec["mesh_id"])
-        mesh = vm.load(store.mesh_path(spec["mesh_id"], meta["filename"]))
-        cams = build_cameras(spec, mesh)
-        vis = vv.cached(mesh, cams, vv.Settings(spec["min_pixels"]), cache_dir=store.root / "cache",
-                        progress=reporter.views)
-        vv.save(vis, store.visibility_path(job_id))
-        inst = Instance(mesh, vis.seen())
-        counts = vis.faces_per_view()
-        if spec["visibility_only"]:
-            result = {"visibility_only": True, "method": "", "views": [], "n_views": 0,
-                      "n_candidates": vis.n_views, "coverage": 0.0, "rcc": spec["rcc"],
-                      "coverable_faces": int(inst.coverable.sum()), "view_face_counts": counts.tolist()}
-        else:
-            reporter.report({"stage": "planning", "fraction": 0.0}, force=True)
-            name, _ = planners.parse_method(spec["method"])
-            options = {"episodes": episodes, "seed": spec["seed"], "callback": reporter.episode} \
-                if name in planners.AGENTS else {}
-            plan = planners.plan(inst, spec["method"], spec["rcc"], time_limit=spec["time_limit"],
-                                 prune_views=spec["prune"], **options)
-            plan.mesh_hash, plan.camera_hash = mesh.hash, cams.hash
-            result = plan.to_dict()
-            result["view_face_counts"] = counts[plan.views].tolist()
-        store.finish(job_id, st.SUCCEEDED, result=result)
+        meta = store.get_mesh(job.mesh_id)
+        spec = job.spec.replace(mesh=store.mesh_path(job.mesh_id, meta["filename"]),
+                                cache_dir=str(store.root / "cache"))
+        result = pipeline.run(spec, reporter)
+        vv.save(result.visibility, store.visibility_path(job_id))
+        store.finish(job_id, st.SUCCEEDED, result=result.to_dict())
     except Cancelled:
         store.finish(job_id, st.CANCELLED, "cancelled by request")
     except InvalidInputError as exc:

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from viewplan import planners
+from viewplan import methods, planners
 from viewplan.errors import InvalidInputError
 from viewplan.planners import coverage_of, greedy
 
@@ -24,7 +24,7 @@ def brute_force(instance, rcc):
 @pytest.mark.parametrize("rcc", [1.0, 0.9])
 def test_exact_agrees_with_brute_force(seed, rcc):
     inst = random_instance(seed, views=10)
-    p = planners.plan(inst, "exact", rcc)
+    p = methods.plan(inst, "exact", rcc)
     assert p.optimal and p.n_views == p.lower_bound == brute_force(inst, rcc)
     assert planners.meets(coverage_of(inst, p.views), rcc)
     assert p.lp_bound <= p.n_views + 1e-9
@@ -37,18 +37,18 @@ def greedy_trap():
 
 def test_greedy_picks_the_expected_sequence_and_exact_beats_it():
     inst = greedy_trap()
-    g = planners.plan(inst, "greedy", 1.0)
+    g = methods.plan(inst, "greedy", 1.0)
     assert g.views == [0, 1, 2]  # largest first, then the tie between 1 and 2 breaks to the lower index
-    e = planners.plan(inst, "exact", 1.0)
+    e = methods.plan(inst, "exact", 1.0)
     assert e.views == [1, 2] and e.optimal
 
 
 def test_overlap_rule_and_its_fallback():
     # view 2 is larger than view 1 but disjoint from view 0; NBV must prefer the overlapping view 1
     inst = instance_from_quads(8, [[0, 1, 2], [2, 3], [5, 6, 7]])
-    p = planners.plan(inst, "greedy", 1.0)
+    p = methods.plan(inst, "greedy", 1.0)
     assert p.views[:2] == [0, 1]
-    tb = planners.plan(inst, "textbook-greedy", 1.0)
+    tb = methods.plan(inst, "textbook-greedy", 1.0)
     assert tb.views[:2] == [0, 2]
     # quads 4 is seen by nobody; quads 5..7 are only reachable without overlap: the fallback
     assert p.views == [0, 1, 2] and any("no overlapping view" in t for t in p.trace)
@@ -57,15 +57,15 @@ def test_overlap_rule_and_its_fallback():
 def test_a_view_that_adds_nothing_is_never_chosen():
     inst = instance_from_quads(4, [[0, 1], [0], [1], [2, 3]])
     for method in ("greedy", "alternating", "textbook-greedy", "lambda-greedy:2"):
-        p = planners.plan(inst, method, 1.0)
+        p = methods.plan(inst, method, 1.0)
         for k in range(1, p.n_views):
             assert coverage_of(inst, p.views[:k + 1]) > coverage_of(inst, p.views[:k])
-    assert 1 not in planners.plan(inst, "greedy", 1.0).views
+    assert 1 not in methods.plan(inst, "greedy", 1.0).views
 
 
 def test_alternating_lambda_sequence():
     inst = random_instance(3, views=10)
-    p = planners.plan(inst, "alternating", 1.0)
+    p = methods.plan(inst, "alternating", 1.0)
     assert p.lambdas == [float(k % 2) for k in range(p.n_views)]
     assert [greedy.alternating(k) for k in range(4)] == [0.0, 1.0, 0.0, 1.0]
 
@@ -75,7 +75,7 @@ def test_alternating_lambda_sequence():
 def test_every_planner_meets_the_rcc(method, rcc):
     for seed in range(3):
         inst = random_instance(seed)
-        p = planners.plan(inst, method, rcc)
+        p = methods.plan(inst, method, rcc)
         assert planners.meets(coverage_of(inst, p.views), rcc)
         assert p.coverage == pytest.approx(coverage_of(inst, p.views))
         assert len(set(p.views)) == len(p.views)
@@ -83,12 +83,12 @@ def test_every_planner_meets_the_rcc(method, rcc):
 
 def test_pruning_never_drops_below_rcc_and_removes_redundancy():
     inst = greedy_trap()
-    p = planners.plan(inst, "greedy", 1.0, prune_views=True)
+    p = methods.plan(inst, "greedy", 1.0, prune_views=True)
     assert p.views == [1, 2]
     for seed in range(5):
         inst = random_instance(seed, views=12)
         for rcc in (1.0, 0.9):
-            q = planners.plan(inst, "greedy", rcc, prune_views=True)
+            q = methods.plan(inst, "greedy", rcc, prune_views=True)
             assert planners.meets(coverage_of(inst, q.views), rcc)
             for v in q.views:  # nothing left is removable
                 assert not planners.meets(coverage_of(inst, [w for w in q.views if w != v]), rcc)
@@ -97,19 +97,19 @@ def test_pruning_never_drops_below_rcc_and_removes_redundancy():
 @pytest.mark.parametrize("rcc", [0.0, 1.5, -1, float("nan"), "x"])
 def test_bad_rcc_is_a_clear_error(rcc):
     with pytest.raises(InvalidInputError, match="rcc"):
-        planners.plan(random_instance(0), "greedy", rcc)
+        methods.plan(random_instance(0), "greedy", rcc)
 
 
 def test_unknown_method_is_a_clear_error():
     with pytest.raises(InvalidInputError, match="method"):
-        planners.plan(random_instance(0), "gredy")
+        methods.plan(random_instance(0), "gredy")
     with pytest.raises(InvalidInputError, match="method"):
-        planners.plan(random_instance(0), "lambda-greedy:abc")
+        methods.plan(random_instance(0), "lambda-greedy:abc")
 
 
 def test_exact_reports_bound_under_a_tiny_time_limit():
     inst = random_instance(1, views=12)
-    p = planners.plan(inst, "exact", 1.0, time_limit=0.001)
+    p = methods.plan(inst, "exact", 1.0, time_limit=0.001)
     assert p.lower_bound <= p.n_views
     assert planners.meets(coverage_of(inst, p.views), 1.0)
     assert np.isfinite(p.lp_bound)
@@ -118,8 +118,8 @@ def test_exact_reports_bound_under_a_tiny_time_limit():
 def test_multistart_greedy_is_the_best_greedy_rollout_over_starts():
     for seed in range(3):
         inst = random_instance(seed, views=10)
-        m = planners.plan(inst, "multistart-greedy", 1.0)
-        assert m.n_views <= planners.plan(inst, "greedy", 1.0).n_views
+        m = methods.plan(inst, "multistart-greedy", 1.0)
+        assert m.n_views <= methods.plan(inst, "greedy", 1.0).n_views
         for start in range(inst.n_views):
             state = inst.state()
             state.add(start)

@@ -5,7 +5,7 @@ import copy
 import numpy as np
 import pytest
 
-from viewplan import planners
+from viewplan import methods, planners
 from viewplan.errors import ModelFileError
 from viewplan.rl import planning
 from viewplan.rl.agent import Config
@@ -53,9 +53,9 @@ def greedy_trap():
 @pytest.mark.parametrize("method", ["sarsa", "watkins-q", "td"])
 def test_each_agent_beats_greedy_on_a_trap(method):
     inst = greedy_trap()
-    assert planners.plan(inst, "greedy").n_views == 3
-    optimum = planners.plan(inst, "exact").n_views
-    p = planners.plan(inst, method, 1.0, episodes=50, seed=0)
+    assert methods.plan(inst, "greedy").n_views == 3
+    optimum = methods.plan(inst, "exact").n_views
+    p = methods.plan(inst, method, 1.0, episodes=50, seed=0)
     assert p.n_views == optimum == 2
     assert p.source in ("policy", "best-episode")
     assert planners.meets(planners.coverage_of(inst, p.views), 1.0)
@@ -67,7 +67,7 @@ def test_lambda_choice_matters_on_the_nbv_chain():
     env = ViewPlanningEnv(inst, 1.0)
     best = min(len(run) for run in _all_lambda_runs(env))
     for method in ("sarsa", "watkins-q", "td"):
-        p = planners.plan(inst, method, 1.0, episodes=80, seed=1)
+        p = methods.plan(inst, method, 1.0, episodes=80, seed=1)
         assert p.n_views == best
 
 
@@ -111,9 +111,9 @@ def test_traces_reset_every_episode(method):
 @pytest.mark.parametrize("seed", range(4))
 def test_never_worse_than_greedy(seed):
     inst = random_instance(seed, views=16)
-    g = planners.plan(inst, "greedy", 1.0).n_views
+    g = methods.plan(inst, "greedy", 1.0).n_views
     for method in ("sarsa", "watkins-q", "td"):
-        p = planners.plan(inst, method, 1.0, episodes=10, seed=seed)
+        p = methods.plan(inst, method, 1.0, episodes=10, seed=seed)
         assert p.n_views <= g
         assert planners.meets(planners.coverage_of(inst, p.views), 1.0)
 
@@ -136,13 +136,16 @@ def test_model_round_trip_and_mismatch(tmp_path):
 
 def test_memoised_transitions_hit_the_cache():
     inst = random_instance(0, views=12)
-    p = planners.plan(inst, "td", 1.0, episodes=60, seed=0)
+    p = methods.plan(inst, "td", 1.0, episodes=60, seed=0)
     assert 0.5 < p.params["nbv_cache_hit_rate"] <= 1.0
 
 
 def test_plots_are_written(tmp_path):
-    inst = random_instance(0, views=10)
-    planners.plan(inst, "sarsa", 1.0, episodes=20, seed=0, plots=tmp_path)
+    import viewplan
+    from viewplan import mesh as vm
+
+    viewplan.run(viewplan.JobSpec(mesh=vm.builtin("box"), cameras="sphere:8", width=32, height=24, method="sarsa",
+                                  episodes=20, plots=str(tmp_path), jobs=1, cache_dir=str(tmp_path)))
     assert (tmp_path / "sarsa_learning_curve.png").stat().st_size > 1000
     assert (tmp_path / "sarsa_returns.png").stat().st_size > 1000
 

@@ -18,7 +18,7 @@ import trimesh
 import viewplan_client as vcl
 from viewplan import cameras as vc
 from viewplan import mesh as vm
-from viewplan import planners
+from viewplan import methods
 from viewplan import visibility as vv
 from viewplan.coverage import Instance
 from viewplan_client.v1 import viewplan_pb2 as pb
@@ -42,9 +42,27 @@ class Server:
             self.proc.wait(timeout=30)
 
 
+class InProcess:
+    """The server built by ``create_server`` on 127.0.0.1:0 in this process (its jobs still run in
+    worker processes); subprocess servers remain for kill -9 and SIGTERM."""
+
+    def __init__(self, data_dir, **options):
+        from viewplan_server.main import create_server, start
+
+        self.server, port, self.parts = create_server("127.0.0.1:0", str(data_dir), **options)
+        assert port > 0
+        self.address = f"127.0.0.1:{port}"
+        start(self.server, self.parts)
+
+    def stop(self):
+        from viewplan_server.main import stop
+
+        stop(self.server, self.parts, grace=1.0)
+
+
 @pytest.fixture
 def server(tmp_path):
-    s = Server(tmp_path / "data", "--workers", "2")
+    s = InProcess(tmp_path / "data", workers=2)
     yield s
     s.stop()
 
@@ -70,7 +88,7 @@ def test_upload_in_chunks_job_to_completion_matches_the_library(server, mesh_fil
         res = c.result(job, include_visibility=True)
     mesh = vm.load(mesh_file)
     vis = vv.compute(mesh, vc.generate("sphere:20", mesh, 96, 72))
-    local = planners.plan(Instance(mesh, vis.seen()), "alternating", 1.0)
+    local = methods.plan(Instance(mesh, vis.seen()), "alternating", 1.0)
     assert res["views"] == local.views and res["lambdas"] == local.lambdas
     assert res["coverage"] == pytest.approx(local.coverage)
     assert np.array_equal(res["visibility"]["vis_indices"], vis.pixels.indices)

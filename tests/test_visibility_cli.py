@@ -43,7 +43,7 @@ def test_thresholds_and_limits(tmp_path):
     m = vm.builtin("sphere")
     cams = vc.generate("sphere:4", m, 64, 48)
     full = vv.compute(m, cams)
-    strict = vv.compute(m, cams, vv.Settings(min_pixels=5))
+    strict = vv.compute(m, cams, vv.Settings(min_pixels=5, mode="pixels"))
     assert strict.pixels.nnz < full.pixels.nnz and strict.pixels.data.min() >= 5
     grazing = vv.compute(m, cams, vv.Settings(max_incidence_deg=30))
     assert grazing.pixels.nnz < full.pixels.nnz

@@ -16,20 +16,42 @@ def run(args) -> int:
 
 
 def bench_visibility(args) -> int:
-    """Renderer views/s vs an Embree ray caster over the same pixel centres, and their agreement."""
+    """Views/s of the visibility step in 1 and N processes, the surface test's share, and an Embree
+    ray caster over the same pixel centres as the reference; the cache is bypassed
+    (:func:`viewplan.visibility.compute` is called directly)."""
     import trimesh
     from trimesh.ray.ray_pyembree import RayMeshIntersector
 
-    from .render import IdRenderer
+    from . import visibility as vv
+    from .cli import spec_from_args
+    from .pipeline import cameras_for
+    from .render import IdRenderer, pixel_counts
 
+    spec = spec_from_args(args, mesh=args.mesh, visibility_only=True)
     mesh = vm.load(args.mesh)
-    cams = vc.generate(args.cameras, mesh, args.width, args.height, args.yfov)
+    cams = cameras_for(spec, mesh)
     n = min(len(cams), args.views or len(cams))
+    cams = vc.make(cams.position[:n], cams.forward[:n], cams.up[:n], cams.yfov[:n], cams.znear[:n], cams.zfar[:n],
+                   cams.width, cams.height)
+    settings = spec.settings()
     with IdRenderer(mesh, cams.width, cams.height) as r:
-        r.face_pixels(cams, 0)  # warm-up: shader compilation
+        vv.surface_visible(mesh, cams, 0, r.raw_ids(cams, 0))  # warm-up: shader and kernel compilation
+        render_s = surface_s = 0.0
+        ours = []
+        for i in range(n):
+            t0 = time.perf_counter()
+            raw = r.raw_ids(cams, i)
+            counts = pixel_counts(raw, mesh.n_faces)
+            t1 = time.perf_counter()
+            vv.surface_visible(mesh, cams, i, raw)
+            surface_s += time.perf_counter() - t1
+            render_s += t1 - t0
+            ours.append(set(np.flatnonzero(counts).tolist()))
+    timings = {}
+    for jobs in sorted({1, vv.resolve_jobs(spec.jobs, n)}):
         t = time.perf_counter()
-        ours = [set(np.flatnonzero(r.face_pixels(cams, i)).tolist()) for i in range(n)]
-        render_s = time.perf_counter() - t
+        vv.compute(mesh, cams, settings, jobs=jobs)
+        timings[jobs] = time.perf_counter() - t
     caster = RayMeshIntersector(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False))
     t = time.perf_counter()
     theirs = []
@@ -39,30 +61,31 @@ def bench_visibility(args) -> int:
         theirs.append(set(np.unique(hit[hit >= 0]).tolist()))
     ray_s = time.perf_counter() - t
     jac = [len(a & b) / max(len(a | b), 1) for a, b in zip(ours, theirs, strict=True)]
-    print(f"mesh {mesh.name}: {mesh.n_faces} faces, {n} views at {cams.width}x{cams.height}")
-    print(f"renderer (OSMesa ID buffer): {n / render_s:8.1f} views/s  ({1000 * render_s / n:.1f} ms/view)")
-    print(f"embree ray caster:           {n / ray_s:8.1f} views/s  ({1000 * ray_s / n:.1f} ms/view)")
-    print(f"speed ratio renderer/ray caster: {ray_s / render_s:.2f}x")
-    print(f"face-set agreement (Jaccard): mean {np.mean(jac):.4f}, min {np.min(jac):.4f}")
+    print(f"mesh {mesh.name}: {mesh.n_faces} faces, {n} views at {cams.width}x{cams.height}, "
+          f"{settings.mode} visibility")
+    print(f"ID render + read-back + pixel counts: {1000 * render_s / n:7.1f} ms/view")
+    print(f"surface test (centroids vs ID image): {1000 * surface_s / n:7.1f} ms/view")
+    for jobs, sec in timings.items():
+        print(f"visibility, {jobs} process{'es' if jobs > 1 else ''}: {n / sec:8.1f} views/s  "
+              f"({ray_s / sec:.2f}x the ray caster)")
+    print(f"embree ray caster (pixel centres, 1 process): {n / ray_s:8.1f} views/s")
+    print(f"pixel face sets vs ray caster (Jaccard): mean {np.mean(jac):.4f}, min {np.min(jac):.4f}")
     return 0
 
 
 def _instance(args) -> Instance:
-    from . import visibility as vv
-    from .cli import load_input
+    from . import pipeline
+    from .cli import spec_from_args
 
+    spec = spec_from_args(args, mesh=args.input, visibility_only=True)
     if args.input is None:
         import trimesh
 
         # 102,400 faces: two spheres (81,920 + 20,480 faces) that partly hide each other
         big = trimesh.creation.icosphere(subdivisions=6, radius=1.0)
         small = trimesh.creation.icosphere(subdivisions=5, radius=0.4).apply_translation([1.6, 0, 0])
-        mesh = vm.from_trimesh(trimesh.util.concatenate([big, small]), "two-spheres")
-        cams = vc.generate(args.cameras, mesh, args.width, args.height, args.yfov)
-        vis = vv.cached(mesh, cams)
-    else:
-        vis = load_input(args)
-    return Instance(vis.mesh, vis.seen())
+        spec = spec.replace(mesh=vm.from_trimesh(trimesh.util.concatenate([big, small]), "two-spheres"))
+    return pipeline.run(spec).instance
 
 
 def bench_nbv(args) -> int:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CameraError
-from .mesh import Mesh
+from .mesh import Mesh, frozen
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_YFOV_DEG = 640, 480, 60.0
 DEFAULT_YFOV_RAD = float(np.radians(DEFAULT_YFOV_DEG))
@@ -26,7 +26,8 @@ MAX_IMAGE_SIDE = 8192
 
 @dataclass(frozen=True, eq=False)
 class Cameras:
-    """A set of V pinhole cameras sharing one image size.
+    """A set of V pinhole cameras sharing one image size; build it with :func:`make` (arrays copied
+    and read-only).
 
     Parameters
     ----------
@@ -109,8 +110,8 @@ def make(position, forward, up=None, yfov=DEFAULT_YFOV_RAD, znear=None, zfar=Non
         Empty set, wrong shapes, non-finite values, zero directions, bad fov/clip/image size.
     """
     try:
-        pos = np.atleast_2d(np.asarray(position, dtype=np.float64))
-        fwd = np.atleast_2d(np.asarray(forward, dtype=np.float64))
+        pos = np.atleast_2d(np.array(position, dtype=np.float64))  # copies: inputs stay the caller's
+        fwd = np.atleast_2d(np.array(forward, dtype=np.float64))
     except (TypeError, ValueError) as exc:
         raise CameraError(f"positions/directions are not numeric ({exc})") from None
     n = len(pos)
@@ -145,7 +146,7 @@ def make(position, forward, up=None, yfov=DEFAULT_YFOV_RAD, znear=None, zfar=Non
     zf = np.broadcast_to(np.asarray(1e3 if zfar is None else zfar, dtype=np.float64), (n,)).copy()
     if not (np.isfinite(zn).all() and np.isfinite(zf).all()) or np.any(zn <= 0) or np.any(zf <= zn):
         raise CameraError("need 0 < znear < zfar", "znear")
-    return Cameras(pos, fwd, u / un, yf, zn, zf, int(width), int(height))
+    return Cameras(*(frozen(a) for a in (pos, fwd, u / un, yf, zn, zf)), int(width), int(height))
 
 
 def _default_up(forward: np.ndarray) -> np.ndarray:

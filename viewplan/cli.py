@@ -1,19 +1,51 @@
-"""``viewplan`` command line: visibility, plan, train, demo, bench."""
+"""``viewplan`` command line: visibility, plan, train, demo, report, bench.
+
+Flags of the job options are derived from :class:`viewplan.spec.JobSpec` (name, default, help);
+every command builds a spec and runs it through :mod:`viewplan.pipeline`. Heavy modules are
+imported inside the commands, so ``viewplan --help`` starts fast.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from dataclasses import fields
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from . import cameras as vc
-from . import mesh as vm
-from . import visibility as vv
-from .coverage import Instance
 from .errors import InvalidInputError, ViewplanError
-from .report.experiments import FIG8_RCCS, TABLE_METHODS
+from .spec import JobSpec
+
+VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "visibility", "min_pixels", "max_range",
+                      "max_incidence_deg", "min_resolution", "jobs")
+AGENT_OPTIONS = ("episodes", "seed", "model")
+SPEC_FIELDS = {f.name: f for f in fields(JobSpec)}
+
+
+def flag(name: str) -> str:
+    """The CLI flag of a spec field: ``min_pixels`` -> ``--min-pixels`` unless the field names its own."""
+    return SPEC_FIELDS[name].metadata.get("flag") or "--" + name.replace("_", "-")
+
+
+def add_spec_options(p: argparse.ArgumentParser, names, **defaults) -> None:
+    """One flag per spec field, typed and defaulted from the spec (``defaults`` override a command's)."""
+    for name in names:
+        f = SPEC_FIELDS[name]
+        default = defaults.get(name, f.default)
+        unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
+        helptext = f"{f.metadata['help']}{unit} (default: {default})"
+        if f.type == "bool":
+            p.add_argument(flag(name), dest=name, action="store_true", help=helptext)
+            continue
+        kind = int if f.type.startswith("int") else float if f.type.startswith("float") else str
+        p.add_argument(flag(name), dest=name, type=kind, default=default, help=helptext)
+
+
+def spec_from_args(args, **fixed) -> JobSpec:
+    """The spec of a parsed command line: every spec field the command has, plus ``fixed``."""
+    values = {name: getattr(args, name) for name in SPEC_FIELDS if hasattr(args, name)}
+    return JobSpec(**{**values, **fixed})
 
 
 def progress_bar(desc: str, total: int | None = None, unit: str = "view"):
@@ -22,79 +54,66 @@ def progress_bar(desc: str, total: int | None = None, unit: str = "view"):
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True, leave=False)
 
 
-def _view_progress(desc: str):
-    bar = progress_bar(desc)
+class Bars:
+    """Pipeline progress events as tqdm bars on stderr: views rendered, then episodes trained."""
 
-    def update(done, total):
-        bar.total = total
-        bar.update(done - bar.n)
-        if done == total:
-            bar.close()
+    def __init__(self, name: str):
+        self.name, self.bar, self.stage = name, None, None
 
-    return update
+    def __call__(self, event: dict) -> None:
+        stage = event["stage"]
+        done = event.get("done", event.get("episode", 0))
+        total = event.get("total") or None
+        if stage != self.stage:
+            self.close()
+            unit = "view" if stage == "visibility" else "ep"
+            desc = f"rendering {self.name}" if stage == "visibility" else "training"
+            self.bar, self.stage = progress_bar(desc, total, unit), stage
+        if "best_views" in event and event.get("episode"):
+            self.bar.set_postfix(views=event["current_views"], best=event["best_views"], refresh=False)
+        self.bar.update(done - self.bar.n)
 
-
-def add_visibility_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--cameras", default="sphere:100", help="sphere:N | hemisphere:N | surface:N | cameras.json")
-    p.add_argument("--width", type=int, default=vc.DEFAULT_WIDTH)
-    p.add_argument("--height", type=int, default=vc.DEFAULT_HEIGHT)
-    p.add_argument("--yfov", type=float, default=vc.DEFAULT_YFOV_DEG, help="vertical field of view, degrees")
-    p.add_argument("--min-pixels", type=int, default=1, help="pixels a face needs to count as seen")
-    p.add_argument("--max-range", type=float, default=None, help="max camera-to-face distance")
-    p.add_argument("--max-incidence", type=float, default=None, help="max viewing angle to the normal, degrees")
-
-
-def visibility_for(args, mesh: vm.Mesh) -> vv.Visibility:
-    cams = vc.generate(args.cameras, mesh, args.width, args.height, args.yfov)
-    settings = vv.Settings(args.min_pixels, args.max_range, args.max_incidence)
-    return vv.cached(mesh, cams, settings, progress=_view_progress(f"rendering {mesh.name}"))
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
-def load_input(args) -> vv.Visibility:
-    """INPUT is a visibility .npz or a mesh (visibility computed and cached)."""
-    path = Path(args.input)
-    if path.suffix.lower() == ".npz":
-        return vv.load(path)
-    return visibility_for(args, vm.load(path))
+def run_spec(spec: JobSpec, visibility_only: bool = False):
+    from . import pipeline
+
+    bars = Bars(Path(str(spec.mesh)).stem if spec.mesh is not None else "mesh")
+    try:
+        return pipeline.run(spec.replace(visibility_only=visibility_only) if visibility_only else spec, bars)
+    finally:
+        bars.close()
 
 
 def cmd_visibility(args) -> int:
+    from . import mesh as vm
+    from . import pipeline
+    from . import visibility as vv
+
+    spec = spec_from_args(args, visibility_only=True)
     mesh = vm.load(args.mesh)
     info = mesh.summary()
     print(f"{mesh.name}: {info['faces']} faces ({info['degenerate_faces']} degenerate, never counted), "
           f"{info['border_edges']} border and {info['non_manifold_edges']} non-manifold edges")
-    vis = visibility_for(args, mesh)
+    vis = run_spec(spec.replace(mesh=mesh)).visibility
     vv.save(vis, args.out)
-    per_view = vis.faces_per_view()
-    inst = Instance(vis.mesh, vis.seen())
-    print(f"{vis.mesh.name}: {vis.mesh.n_faces} faces, {vis.n_views} views, "
-          f"{per_view.mean():.0f} faces/view on average, {inst.coverable.sum()} faces coverable "
-          f"({inst.coverable_area / vis.mesh.face_areas.sum():.1%} of the area) -> {args.out}")
+    s = pipeline.coverage_summary(vis)
+    print(f"{vis.mesh.name}: {s['faces']} faces, {s['views']} views ({vis.settings.mode} visibility), "
+          f"{s['faces_per_view']:.0f} faces/view on average, {s['coverable_faces']} faces coverable "
+          f"({s['coverable_area_fraction']:.1%} of the area) -> {args.out}")
     return 0
 
 
-def _agent_options(args) -> dict:
-    opts = {"progress": True}  # episodes, current and best views on stderr
-    for key in ("episodes", "seed", "model", "plots", "start"):
-        value = getattr(args, key, None)
-        if value is not None:
-            opts[key] = value
-    return opts
-
-
 def cmd_plan(args) -> int:
-    from . import planners
-
-    vis = load_input(args)
-    inst = Instance(vis.mesh, vis.seen())
-    name, _ = planners.parse_method(args.method)
-    options = _agent_options(args) if name in planners.AGENTS else {}
-    p = planners.plan(inst, args.method, args.rcc, time_limit=args.time_limit, prune_views=args.prune, **options)
-    p.mesh_hash, p.camera_hash = vis.mesh.hash, vis.cameras.hash
+    result = run_spec(spec_from_args(args, mesh=args.input))
     if args.json:
-        print(json.dumps(p.to_dict()))
+        print(json.dumps(result.to_dict()))
     else:
-        print(summary(p))
+        print(summary(result.plan))
     return 0
 
 
@@ -113,34 +132,41 @@ def summary(p) -> str:
 
 
 def cmd_train(args) -> int:
+    from . import pipeline
     from .rl import planning
 
-    vis = load_input(args)
-    inst = Instance(vis.mesh, vis.seen())
-    result = planning.train_and_save(inst, args.method, args.rcc, args.out, **_agent_options(args))
-    print(f"{args.method}: {result['episodes']} episodes, {result['ms_per_episode']:.2f} ms/episode, "
+    spec = spec_from_args(args, mesh=args.input)
+    bars = Bars("training")
+    vis = pipeline.visibility(spec, bars)
+    bars.close()
+    result = planning.train_and_save(pipeline.Result(spec, vis).instance, spec.method, spec.rcc, args.out,
+                                     episodes=spec.episodes, seed=spec.seed, model=spec.model, progress=True)
+    print(f"{spec.method}: {result['episodes']} episodes, {result['ms_per_episode']:.2f} ms/episode, "
           f"best episode {result['best_views']} views -> {args.out}")
     return 0
 
 
 def cmd_demo(args) -> int:
-    from . import planners
+    from . import mesh as vm
+    from . import pipeline
     from .report import pictures
 
     mesh = vm.builtin("two-boxes")
-    cams = vc.generate("surface:100", mesh, 320, 240)  # close-up views: greedy is measurably suboptimal
-    vis = vv.cached(mesh, cams, progress=_view_progress("rendering the demo mesh"))
-    inst = Instance(mesh, vis.seen())
+    base = JobSpec(mesh=mesh, cameras="surface:100", width=320, height=240, jobs=1)  # close-up views:
+    vis = run_spec(base, visibility_only=True).visibility  # greedy is measurably suboptimal here
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"demo mesh {mesh.name!r}: {mesh.n_faces} faces, {len(cams)} candidate views (surface:100, 320x240)")
-    plans = [planners.plan(inst, m, 1.0) for m in ("greedy", "alternating", "textbook-greedy", "exact")]
-    plans.append(planners.plan(inst, "td", 1.0, episodes=args.episodes, seed=0))
+    print(f"demo mesh {mesh.name!r}: {mesh.n_faces} faces, {vis.n_views} candidate views (surface:100, 320x240, "
+          f"{vis.settings.mode} visibility)")
+    specs = [base.replace(method=m) for m in ("greedy", "alternating", "textbook-greedy", "exact")]
+    specs.append(base.replace(method="td", episodes=args.episodes))
+    plans = [pipeline.plan(s, vis).plan for s in specs]
     for p in plans:
         print(summary(p))
     best = min(plans, key=lambda p: p.n_views)
-    png = pictures.coverage_render(mesh, vis.seen(), cams, best.views, out / "coverage.png")
-    pictures.multiplicity_render(mesh, vis.seen(), plans[0].views, out / "greedy_overlap.png")
+    seen = vis.seen()
+    png = pictures.coverage_render(mesh, seen, vis.cameras, best.views, out / "coverage.png")
+    pictures.multiplicity_render(mesh, seen, plans[0].views, out / "greedy_overlap.png")
     (out / "plans.json").write_text(json.dumps([p.to_dict() for p in plans], indent=1))
     print(f"pictures: {png} (best plan, {best.method}), {out / 'greedy_overlap.png'}; plans: {out / 'plans.json'}")
     return 0
@@ -163,34 +189,29 @@ def cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .report.settings import FIG8_RCCS, REPORT_DEFAULTS, TABLE_METHODS
+
     parser = argparse.ArgumentParser(prog="viewplan", description="Rendering-based view planning (Kaba et al. 2017)")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("visibility", help="render the views x faces visibility matrix")
     p.add_argument("mesh")
-    add_visibility_options(p)
+    add_spec_options(p, VISIBILITY_OPTIONS)
     p.add_argument("--out", required=True, help="output .npz (docs/formats.md)")
     p.set_defaults(func=cmd_visibility)
 
-    for name, func, helptext in (("plan", cmd_plan, "plan views"), ("train", cmd_train, "train an RL agent")):
-        p = sub.add_parser(name, help=helptext)
-        p.add_argument("input", help="mesh file or visibility .npz")
-        add_visibility_options(p)
-        p.add_argument("--method", default="greedy" if name == "plan" else "td")
-        p.add_argument("--rcc", type=float, default=1.0, help="relative coverage criterion in (0, 1]")
-        p.add_argument("--episodes", type=int, default=None)
-        p.add_argument("--seed", type=int, default=None)
-        p.add_argument("--model", default=None, help="load an agent model (.npz)")
-        p.add_argument("--plots", default=None, help="write learning-curve plots to this folder")
-        p.set_defaults(func=func)
-        if name == "plan":
-            p.add_argument("--start", choices=("rollout", "value"), default=None,
-                           help="agents' start view: best rollout over all starts, or the paper's highest value")
-            p.add_argument("--time-limit", type=float, default=60.0, help="seconds for the exact solver")
-            p.add_argument("--prune", action="store_true", help="drop views whose removal keeps the RCC")
-            p.add_argument("--json", action="store_true")
-        else:
-            p.add_argument("--out", required=True)
+    p = sub.add_parser("plan", help="plan views")
+    p.add_argument("input", help="mesh file or visibility .npz")
+    add_spec_options(p, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit", "prune", "start", "plots")
+                     + AGENT_OPTIONS)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("train", help="train an RL agent")
+    p.add_argument("input", help="mesh file or visibility .npz")
+    add_spec_options(p, VISIBILITY_OPTIONS + ("method", "rcc") + AGENT_OPTIONS, method="td")
+    p.add_argument("--out", required=True, help="model file (.npz)")
+    p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("demo", help="plan a built-in mesh end to end and write pictures")
     p.add_argument("--out", default="viewplan-demo")
@@ -202,13 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--from-results", nargs="+", default=None, metavar="RESULTS_JSON",
                    help="only rebuild table and figures from earlier runs' results.json")
-    add_visibility_options(p)
-    p.set_defaults(cameras="sphere:300", width=320, height=240)
-    p.add_argument("--rcc", type=float, default=1.0)
-    p.add_argument("--episodes", type=int, default=2000)
-    p.add_argument("--seed", type=int, default=0)
+    add_spec_options(p, VISIBILITY_OPTIONS + ("rcc", "episodes", "seed", "time_limit"), **REPORT_DEFAULTS)
     p.add_argument("--methods", nargs="+", default=list(TABLE_METHODS))
-    p.add_argument("--time-limit", type=float, default=60.0, help="exact solver, Table 1")
     p.add_argument("--fig8-rccs", type=float, nargs="*", default=list(FIG8_RCCS))
     p.add_argument("--fig8-episodes", type=int, default=300)
     p.add_argument("--fig8-time-limit", type=float, default=10.0)
@@ -216,18 +232,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="print speed figures")
     bsub = p.add_subparsers(dest="what", required=True)
-    b = bsub.add_parser("visibility")
+    b = bsub.add_parser("visibility", help="renderer views/s (1 and N processes) beside a ray caster")
     b.add_argument("mesh")
-    add_visibility_options(b)
+    add_spec_options(b, VISIBILITY_OPTIONS)
     b.add_argument("--views", type=int, default=None, help="render only the first N cameras")
+    small = {"cameras": "sphere:300", "width": 320, "height": 240}
     b = bsub.add_parser("nbv")
     b.add_argument("input", nargs="?", default=None, help="mesh or .npz (default: a generated 100K-face mesh)")
-    add_visibility_options(b)
-    b.set_defaults(cameras="sphere:300", width=320, height=240)
+    add_spec_options(b, VISIBILITY_OPTIONS, **small)
     b = bsub.add_parser("rl")
     b.add_argument("input", nargs="?", default=None)
-    add_visibility_options(b)
-    b.set_defaults(cameras="sphere:300", width=320, height=240)
+    add_spec_options(b, VISIBILITY_OPTIONS, **small)
     b.add_argument("--episodes", type=int, default=2000)
     p.set_defaults(func=cmd_bench)
 

@@ -7,6 +7,7 @@ edge incidence, so they never count as coverage or boundary.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass
 from functools import cached_property
@@ -21,14 +22,30 @@ MAX_FACES = 2**24 - 2
 SUPPORTED_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 
 
+def frozen(a: np.ndarray) -> np.ndarray:
+    """Mark ``a`` read-only and return it: cached and shared arrays must never change under a hash."""
+    a.flags.writeable = False
+    return a
+
+
+def readonly(method):
+    """``cached_property`` whose array value is read-only."""
+    @functools.wraps(method)
+    def compute(self):
+        return frozen(method(self))
+
+    return cached_property(compute)
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
-    """A validated triangle mesh.
+    """A validated triangle mesh; build it with :func:`from_arrays`, which copies the arrays and
+    makes them read-only, so the hash and every cached array stay true to the data.
 
     Parameters
     ----------
-    vertices : (n, 3) float64
-    faces : (F, 3) int64
+    vertices : (n, 3) float64, read-only
+    faces : (F, 3) int64, read-only
     name : str
         Display name (file stem or generator name).
     """
@@ -49,18 +66,18 @@ class Mesh:
     def n_faces(self) -> int:
         return len(self.faces)
 
-    @cached_property
+    @readonly
     def triangles(self) -> np.ndarray:
         """(F, 3, 3) float64 corner positions."""
         return self.vertices[self.faces]
 
-    @cached_property
+    @readonly
     def face_areas(self) -> np.ndarray:
         """(F,) float64 triangle areas."""
         t = self.triangles
         return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
 
-    @cached_property
+    @readonly
     def face_normals(self) -> np.ndarray:
         """(F, 3) float64 unit normals by winding; zero for degenerate faces."""
         t = self.triangles
@@ -68,16 +85,21 @@ class Mesh:
         norm = np.linalg.norm(n, axis=1, keepdims=True)
         return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 
-    @cached_property
+    @readonly
     def face_centers(self) -> np.ndarray:
         """(F, 3) float64 centroids."""
         return self.triangles.mean(axis=1)
 
-    @cached_property
+    @readonly
     def degenerate(self) -> np.ndarray:
         """(F,) bool: faces whose area is zero relative to the mesh scale."""
         scale = max(float(np.ptp(self.vertices, axis=0).max()), 1e-300)
         return self.face_areas <= 1e-14 * scale * scale
+
+    @readonly
+    def nondegenerate_faces(self) -> np.ndarray:
+        """(k,) int64 indices of the faces with non-zero area."""
+        return np.flatnonzero(~self.degenerate)
 
     @cached_property
     def _edge_data(self) -> tuple[np.ndarray, np.ndarray]:
@@ -87,7 +109,7 @@ class Mesh:
         edges, inverse = np.unique(pairs.reshape(-1, 2), axis=0, return_inverse=True)
         face_edges = np.full((self.n_faces, 3), -1, dtype=np.int64)
         face_edges[good] = inverse.reshape(-1, 3)
-        return edges.astype(np.int64), face_edges
+        return frozen(edges.astype(np.int64)), frozen(face_edges)
 
     @property
     def edges(self) -> np.ndarray:
@@ -99,13 +121,13 @@ class Mesh:
         """(F, 3) int64 edge id of each face side; -1 rows for degenerate faces."""
         return self._edge_data[1]
 
-    @cached_property
+    @readonly
     def edge_lengths(self) -> np.ndarray:
         """(E,) float64."""
         v = self.vertices[self.edges]
         return np.linalg.norm(v[:, 1] - v[:, 0], axis=1)
 
-    @cached_property
+    @readonly
     def edge_face_count(self) -> np.ndarray:
         """(E,) int64 number of non-degenerate faces on each edge (1 border, 2 manifold, >2 non-manifold)."""
         fe = self.face_edges[~self.degenerate].ravel()
@@ -150,8 +172,8 @@ def from_arrays(vertices, faces, name: str = "mesh", max_faces: int = MAX_FACES)
         Empty, non-finite vertices, non-triangles, out-of-range indices, too large.
     """
     try:
-        v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces)
+        v = np.array(vertices, dtype=np.float64)  # copies: the caller keeps its arrays, we keep ours
+        f = np.array(faces)
     except (TypeError, ValueError) as exc:
         raise MeshError(f"vertices/faces are not numeric arrays ({exc})") from None
     if v.ndim != 2 or v.shape[1] != 3:
@@ -177,7 +199,7 @@ def from_arrays(vertices, faces, name: str = "mesh", max_faces: int = MAX_FACES)
             f"face indices must lie in [0, {len(v) - 1}], found [{int(f.min())}, {int(f.max())}]",
             "mesh.faces",
         )
-    mesh = Mesh(v, f, name)
+    mesh = Mesh(frozen(v), frozen(f), name)
     if mesh.degenerate.all():
         raise MeshError("every face is degenerate (zero area)")
     return mesh

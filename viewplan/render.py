@@ -37,6 +37,11 @@ void main() {
 """
 
 
+def pixel_counts(raw_ids: np.ndarray, n_faces: int) -> np.ndarray:
+    """(F,) int64 pixels per face of a :meth:`IdRenderer.raw_ids` image."""
+    return np.bincount(raw_ids.ravel(), minlength=n_faces + 1)[1:]
+
+
 class IdRenderer:
     """Render face-ID images of one mesh from many cameras, reusing one context and upload.
 
@@ -126,8 +131,16 @@ class IdRenderer:
 
     def face_pixels(self, cameras: Cameras, i: int) -> np.ndarray:
         """(F,) int64 number of pixels in which each face is the nearest surface."""
+        return pixel_counts(self.raw_ids(cameras, i), self.mesh.n_faces)
+
+    def raw_ids(self, cameras: Cameras, i: int) -> np.ndarray:
+        """(H, W) uint32 face index + 1 per pixel (0: background); row 0 is the *bottom* (GL order).
+
+        The array is the renderer's own buffer, overwritten by the next call.
+        """
         raw = self._draw(cameras, i)
-        return np.bincount((raw.ravel() & 0xFFFFFF), minlength=self.mesh.n_faces + 1)[1:]
+        raw &= 0xFFFFFF
+        return raw
 
     def _draw(self, cameras: Cameras, i: int) -> np.ndarray:
         GL = self._gl

@@ -19,31 +19,52 @@ import scipy.sparse as sp
 
 from . import cameras as cam
 from .errors import InvalidInputError
-from .mesh import Mesh, from_arrays
+from .mesh import Mesh, from_arrays, frozen
 
 FORMAT_VERSION = 1
+MODES = ("surface", "pixels")
+#: How far in front of a centroid, in pixel footprints, a rendered face's plane may pass and still
+#: count as the same surface (docs/planning.md).
+SURFACE_SLACK_PX = 0.5
+#: Fewer views than this are rendered in-process: spawning a GL process costs about a second.
+MIN_VIEWS_PER_JOB = 24
 
 
 @dataclass(frozen=True)
 class Settings:
-    """What decides whether a rendered face counts as seen.
+    """What decides whether a face counts as seen by a view.
 
-    ``min_pixels``: at least this many pixels; ``max_range``: face centroid within this
-    distance of the camera; ``max_incidence_deg``: angle between the viewing ray and the face
-    normal (either side) at most this. ``None`` disables a limit.
+    ``mode``: ``"surface"`` (default) counts a face when it owns ``min_pixels`` pixels of the ID
+    buffer *or* its centroid is in the frustum and not occluded (docs/planning.md); ``"pixels"`` is
+    the paper's rule alone. Limits on top of either rule (``None`` disables one):
+    ``max_range`` (mesh units) camera-to-centroid distance; ``max_incidence_deg`` angle between
+    the viewing ray and the face normal (either side); ``min_resolution`` (pixels per mesh unit
+    along the surface) ``f_px * cos(incidence) / distance``, with ``f_px`` the focal length in pixels.
     """
 
     min_pixels: int = 1
     max_range: float | None = None
     max_incidence_deg: float | None = None
+    mode: str = "surface"
+    min_resolution: float | None = None
 
     def __post_init__(self):
-        if not (isinstance(self.min_pixels, (int, np.integer)) and self.min_pixels >= 1):
+        if self.mode not in MODES:
+            raise InvalidInputError(f"must be one of {', '.join(MODES)}, got {self.mode!r}", "visibility")
+        if not (isinstance(self.min_pixels, (int, np.integer)) and not isinstance(self.min_pixels, bool)
+                and self.min_pixels >= 1):
             raise InvalidInputError(f"must be an integer >= 1, got {self.min_pixels!r}", "min_pixels")
-        if self.max_range is not None and not (np.isfinite(self.max_range) and self.max_range > 0):
-            raise InvalidInputError(f"must be positive, got {self.max_range!r}", "max_range")
-        if self.max_incidence_deg is not None and not 0 < self.max_incidence_deg <= 90:
-            raise InvalidInputError(f"must lie in (0, 90], got {self.max_incidence_deg!r}", "max_incidence_deg")
+        for name in ("max_range", "min_resolution"):
+            value = getattr(self, name)
+            if value is not None and not (_is_number(value) and np.isfinite(value) and value > 0):
+                raise InvalidInputError(f"must be a positive number, got {value!r}", name)
+        value = self.max_incidence_deg
+        if value is not None and not (_is_number(value) and 0 < value <= 90):
+            raise InvalidInputError(f"must lie in (0, 90], got {value!r}", "max_incidence_deg")
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
 
 
 @dataclass(eq=False)
@@ -55,7 +76,8 @@ class Visibility:
     mesh : Mesh
     cameras : Cameras
     pixels : (V, F) scipy.sparse.csr_matrix of int32
-        Pixel count per view and face, thresholded by ``settings``.
+        Pixel count per view and face for every (view, face) pair that counts as seen under
+        ``settings``; a stored 0 means seen by the surface rule alone (a sub-pixel face).
     """
 
     mesh: Mesh
@@ -78,48 +100,144 @@ class Visibility:
         return np.diff(self.pixels.indptr)
 
 
+def resolve_jobs(jobs: int | None, n_views: int) -> int:
+    """Processes to render ``n_views`` with: ``jobs`` (``None``: all cores), capped by the work and
+    by daemonic processes (a server worker), which may not start children."""
+    import multiprocessing as mp
+
+    if jobs is None:
+        jobs = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if not isinstance(jobs, (int, np.integer)) or isinstance(jobs, bool) or jobs < 1:
+        raise InvalidInputError(f"must be an integer >= 1 (unset: all cores), got {jobs!r}", "jobs")
+    if mp.current_process().daemon:
+        return 1
+    return max(1, min(int(jobs), n_views // MIN_VIEWS_PER_JOB))
+
+
 def compute(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
-            progress: Callable[[int, int], None] | None = None) -> Visibility:
+            progress: Callable[[int, int], None] | None = None, jobs: int | None = 1) -> Visibility:
     """Render every view and collect which faces it sees.
 
     Parameters
     ----------
     progress : callable(done, total), optional
-        Called after each view; raising from it (e.g. :class:`viewplan.errors.Cancelled`)
+        Called as views finish; raising from it (e.g. :class:`viewplan.errors.Cancelled`)
         stops the work.
+    jobs : int or None
+        Rendering processes, one GL context each (``None``: all cores). Rows are merged in camera
+        order, so the result is identical for any value.
     """
-    from .render import IdRenderer
-
-    indptr, indices, data = [0], [], []
-    with IdRenderer(mesh, cameras.width, cameras.height) as renderer:
-        for i in range(len(cameras)):
-            counts = renderer.face_pixels(cameras, i)
-            counts[mesh.degenerate] = 0  # zero-area faces never count as coverage
-            faces = np.flatnonzero(counts >= settings.min_pixels)
-            faces = faces[_within_limits(mesh, cameras, i, faces, settings)]
-            indices.append(faces)
-            data.append(counts[faces].astype(np.int32))
-            indptr.append(indptr[-1] + len(faces))
-            if progress is not None:
-                progress(i + 1, len(cameras))
+    n = len(cameras)
+    jobs = resolve_jobs(jobs, n)
+    if jobs == 1:
+        rows = _render_rows(mesh, cameras, settings, 0, n, progress)
+    else:
+        rows = _render_parallel(mesh, cameras, settings, jobs, progress)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    indptr[1:] = np.cumsum([len(f) for f, _ in rows])
     pixels = sp.csr_matrix(
-        (np.concatenate(data), np.concatenate(indices), np.asarray(indptr)),
-        shape=(len(cameras), mesh.n_faces),
+        (np.concatenate([c for _, c in rows]), np.concatenate([f for f, _ in rows]), indptr),
+        shape=(n, mesh.n_faces),
     )
     return Visibility(mesh, cameras, pixels, settings)
 
 
+def _render_rows(mesh, cameras, settings, start, stop, progress=None) -> list[tuple[np.ndarray, np.ndarray]]:
+    from .render import IdRenderer, pixel_counts
+
+    rows = []
+    with IdRenderer(mesh, cameras.width, cameras.height) as renderer:
+        for i in range(start, stop):
+            raw = renderer.raw_ids(cameras, i)
+            counts = pixel_counts(raw, mesh.n_faces)
+            counts[mesh.degenerate] = 0  # zero-area faces never count as coverage
+            seen = counts >= settings.min_pixels
+            if settings.mode == "surface":
+                seen[surface_visible(mesh, cameras, i, raw)] = True
+            faces = np.flatnonzero(seen)
+            faces = faces[_within_limits(mesh, cameras, i, faces, settings)]
+            rows.append((faces, counts[faces].astype(np.int32)))
+            if progress is not None:
+                progress(i - start + 1, stop - start)
+    return rows
+
+
+_WORKER: dict = {}
+
+
+def _worker_init(mesh, cameras, settings) -> None:
+    _WORKER.update(mesh=mesh, cameras=cameras, settings=settings)
+
+
+def _worker_chunk(start: int, stop: int):
+    return _render_rows(_WORKER["mesh"], _WORKER["cameras"], _WORKER["settings"], start, stop)
+
+
+def _render_parallel(mesh, cameras, settings, jobs, progress):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    n = len(cameras)
+    size = max(8, -(-n // (4 * jobs)))  # a few chunks per process, so the last ones balance
+    bounds = [(a, min(a + size, n)) for a in range(0, n, size)]
+    parts, done = {}, 0
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init,
+                             initargs=(mesh, cameras, settings)) as pool:
+        futures = {pool.submit(_worker_chunk, a, b): a for a, b in bounds}
+        try:
+            for fut in as_completed(futures):
+                parts[futures[fut]] = fut.result()
+                done += len(parts[futures[fut]])
+                if progress is not None:
+                    progress(done, n)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+    return [row for a, _ in bounds for row in parts[a]]
+
+
+def surface_visible(mesh: Mesh, cameras: cam.Cameras, i: int, raw_ids: np.ndarray) -> np.ndarray:
+    """Faces whose centroid camera ``i`` sees, tested against its rendered ID image.
+
+    A centroid counts when it projects inside the image, lies between the clip planes, its own
+    pixel is not background, and the segment from the camera to it passes through none of the
+    faces rendered on the 2 x 2 pixel centres around it (exact ray-triangle tests). The rendered
+    faces are the candidate occluders; testing their triangles rather than a depth sample makes
+    the answer independent of where in the pixel the centroid falls and of the surface slope.
+
+    Parameters
+    ----------
+    raw_ids : (H, W) uint32
+        :meth:`viewplan.render.IdRenderer.raw_ids` of camera ``i`` (face + 1, row 0 at the bottom).
+
+    Returns
+    -------
+    (k,) int64 face indices (degenerate faces excluded)
+    """
+    from ._surface import centroid_visible
+
+    faces = mesh.nondegenerate_faces
+    out = np.empty(len(faces), dtype=np.bool_)
+    centroid_visible(mesh.face_centers, mesh.face_normals, faces, cameras.position[i],
+                     np.ascontiguousarray(cameras.rotation(i)), float(np.tan(0.5 * cameras.yfov[i])),
+                     float(cameras.znear[i]), float(cameras.zfar[i]), raw_ids, SURFACE_SLACK_PX, out)
+    return faces[out]
+
+
 def _within_limits(mesh: Mesh, cameras: cam.Cameras, i: int, faces: np.ndarray, s: Settings) -> np.ndarray:
     keep = np.ones(len(faces), dtype=bool)
-    if s.max_range is None and s.max_incidence_deg is None:
+    if s.max_range is None and s.max_incidence_deg is None and s.min_resolution is None:
         return keep
     ray = mesh.face_centers[faces] - cameras.position[i]
     dist = np.linalg.norm(ray, axis=1)
+    cos = np.abs(np.sum(ray * mesh.face_normals[faces], axis=1)) / np.maximum(dist, 1e-300)
     if s.max_range is not None:
         keep &= dist <= s.max_range
     if s.max_incidence_deg is not None:
-        cos = np.abs(np.sum(ray * mesh.face_normals[faces], axis=1)) / np.maximum(dist, 1e-300)
         keep &= cos >= np.cos(np.radians(s.max_incidence_deg)) - 1e-12
+    if s.min_resolution is not None:
+        focal_px = 0.5 * cameras.height / np.tan(0.5 * cameras.yfov[i])
+        keep &= focal_px * cos / np.maximum(dist, 1e-300) >= s.min_resolution
     return keep
 
 
@@ -133,7 +251,7 @@ def default_cache_dir() -> Path:
 
 
 def cached(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
-           cache_dir: Path | None = None, progress=None) -> Visibility:
+           cache_dir: Path | None = None, progress=None, jobs: int | None = 1) -> Visibility:
     """:func:`compute`, memoised on disk by mesh hash + camera hash + settings."""
     path = Path(cache_dir or default_cache_dir()) / "visibility" / f"{cache_key(mesh, cameras, settings)}.npz"
     if path.is_file():
@@ -141,7 +259,7 @@ def cached(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
             return load(path)
         except InvalidInputError:
             path.unlink(missing_ok=True)  # a damaged cache entry is recomputed, never served
-    vis = compute(mesh, cameras, settings, progress)
+    vis = compute(mesh, cameras, settings, progress, jobs)
     save(vis, path)
     return vis
 
@@ -162,6 +280,8 @@ def save(vis: Visibility, path) -> None:
         min_pixels=np.int64(s.min_pixels),
         max_range=np.float64(np.nan if s.max_range is None else s.max_range),
         max_incidence_deg=np.float64(np.nan if s.max_incidence_deg is None else s.max_incidence_deg),
+        visibility=np.str_(s.mode),
+        min_resolution=np.float64(np.nan if s.min_resolution is None else s.min_resolution),
     )
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
     try:
@@ -196,7 +316,8 @@ def load(path) -> Visibility:
                        int(d["width"]), int(d["height"]))
     if np.allclose(cameras.forward, d["cam_forward"], atol=1e-12) and np.allclose(cameras.up, d["cam_up"], atol=1e-12):
         # already normalised: keep the stored bits, so the camera hash survives the round trip
-        cameras = cam.Cameras(*(np.asarray(d[k], dtype=np.float64) for k in ("cam_position", "cam_forward", "cam_up")),
+        cameras = cam.Cameras(*(frozen(np.array(d[k], dtype=np.float64)) for k in ("cam_position", "cam_forward",
+                                                                                  "cam_up")),
                               cameras.yfov, cameras.znear, cameras.zfar, cameras.width, cameras.height)
     v, f = len(cameras), mesh.n_faces
     indptr, indices = d["vis_indptr"], d["vis_indices"]
@@ -206,9 +327,11 @@ def load(path) -> Visibility:
         raise InvalidInputError(f"{path}: the CSR matrix does not match {v} views x {f} faces", "visibility")
     pixels = sp.csr_matrix((d["vis_pixels"].astype(np.int32), indices, indptr), shape=(v, f))
     pixels.sum_duplicates()
-    settings = Settings(
-        int(d.get("min_pixels", 1)),
-        None if np.isnan(d.get("max_range", np.nan)) else float(d["max_range"]),
-        None if np.isnan(d.get("max_incidence_deg", np.nan)) else float(d["max_incidence_deg"]),
-    )
+    def optional(key):
+        return None if np.isnan(d.get(key, np.nan)) else float(d[key])
+
+    # files written before the surface rule existed carry no "visibility" key: they are pixel-ID matrices
+    settings = Settings(int(d.get("min_pixels", 1)), optional("max_range"), optional("max_incidence_deg"),
+                        str(d.get("visibility", "pixels")), optional("min_resolution"))
     return Visibility(mesh, cameras, pixels, settings)
+

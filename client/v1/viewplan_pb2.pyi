@@ -95,7 +95,7 @@ class Intrinsics(_message.Message):
     def __init__(self, width: _Optional[int] = ..., height: _Optional[int] = ..., yfov_deg: _Optional[float] = ...) -> None: ...
 
 class JobSpec(_message.Message):
-    __slots__ = ("mesh_id", "cameras", "intrinsics", "visibility_only", "method", "rcc", "seed", "episodes", "min_pixels", "time_limit", "prune")
+    __slots__ = ("mesh_id", "cameras", "intrinsics", "visibility_only", "method", "rcc", "seed", "episodes", "min_pixels", "time_limit", "prune", "visibility", "max_range", "max_incidence_deg", "min_resolution", "start")
     MESH_ID_FIELD_NUMBER: _ClassVar[int]
     CAMERAS_FIELD_NUMBER: _ClassVar[int]
     INTRINSICS_FIELD_NUMBER: _ClassVar[int]
@@ -107,6 +107,11 @@ class JobSpec(_message.Message):
     MIN_PIXELS_FIELD_NUMBER: _ClassVar[int]
     TIME_LIMIT_FIELD_NUMBER: _ClassVar[int]
     PRUNE_FIELD_NUMBER: _ClassVar[int]
+    VISIBILITY_FIELD_NUMBER: _ClassVar[int]
+    MAX_RANGE_FIELD_NUMBER: _ClassVar[int]
+    MAX_INCIDENCE_DEG_FIELD_NUMBER: _ClassVar[int]
+    MIN_RESOLUTION_FIELD_NUMBER: _ClassVar[int]
+    START_FIELD_NUMBER: _ClassVar[int]
     mesh_id: str
     cameras: CameraSpec
     intrinsics: Intrinsics
@@ -118,7 +123,12 @@ class JobSpec(_message.Message):
     min_pixels: int
     time_limit: float
     prune: bool
-    def __init__(self, mesh_id: _Optional[str] = ..., cameras: _Optional[_Union[CameraSpec, _Mapping]] = ..., intrinsics: _Optional[_Union[Intrinsics, _Mapping]] = ..., visibility_only: _Optional[bool] = ..., method: _Optional[str] = ..., rcc: _Optional[float] = ..., seed: _Optional[int] = ..., episodes: _Optional[int] = ..., min_pixels: _Optional[int] = ..., time_limit: _Optional[float] = ..., prune: _Optional[bool] = ...) -> None: ...
+    visibility: str
+    max_range: float
+    max_incidence_deg: float
+    min_resolution: float
+    start: str
+    def __init__(self, mesh_id: _Optional[str] = ..., cameras: _Optional[_Union[CameraSpec, _Mapping]] = ..., intrinsics: _Optional[_Union[Intrinsics, _Mapping]] = ..., visibility_only: _Optional[bool] = ..., method: _Optional[str] = ..., rcc: _Optional[float] = ..., seed: _Optional[int] = ..., episodes: _Optional[int] = ..., min_pixels: _Optional[int] = ..., time_limit: _Optional[float] = ..., prune: _Optional[bool] = ..., visibility: _Optional[str] = ..., max_range: _Optional[float] = ..., max_incidence_deg: _Optional[float] = ..., min_resolution: _Optional[float] = ..., start: _Optional[str] = ...) -> None: ...
 
 class CreateJobRequest(_message.Message):
     __slots__ = ("spec",)

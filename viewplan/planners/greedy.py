@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..coverage import CoverState, Instance
-from .plan import meets
+from .record import meets
 
 
 def nbv(state: CoverState, lam: float, overlap_rule: bool = True) -> tuple[int, bool]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..coverage import Instance
-from .plan import meets
+from .record import meets
 
 
 def coverage_of(instance: Instance, views) -> float:

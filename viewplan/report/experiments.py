@@ -12,19 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import cameras as vc
 from .. import mesh as vm
-from .. import planners
-from .. import visibility as vv
-from ..coverage import Instance
+from .. import methods as vmethods
+from .. import pipeline
 from ..errors import ViewplanError
 from . import pictures
 
-TABLE_METHODS = ("greedy", "alternating", "sarsa", "watkins-q", "td", "textbook-greedy", "exact")
 LABELS = {"greedy": "Greedy", "alternating": "Alternating-λ", "sarsa": "SARSA", "watkins-q": "Watkins-Q",
           "td": "TD", "textbook-greedy": "Textbook greedy", "multistart-greedy": "Multi-start greedy",
           "exact": "Exact (best plan)"}
-FIG8_RCCS = (1.0, 0.98, 0.96, 0.94, 0.92)
 
 
 @dataclass
@@ -60,29 +56,28 @@ def expand(inputs) -> list[Path]:
 
 def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
     """All methods on one mesh; returns the numbers and what the pictures need."""
+    from ..cli import spec_from_args
+
     res = MeshResult(path.stem)
+    base = spec_from_args(args, mesh=path, visibility_only=True)
     try:
-        mesh = vm.load(path)
-        cams = vc.generate(args.cameras, mesh, args.width, args.height, args.yfov)
-        vis = vv.cached(mesh, cams, vv.Settings(args.min_pixels), progress=log.views(path.stem))
+        vis = pipeline.visibility(base, log.views(path.stem))
     except ViewplanError as exc:
         res.error = str(exc)
         return res, None
-    inst = Instance(mesh, vis.seen())
+    mesh, cams = vis.mesh, vis.cameras
     res.candidates, res.faces = len(cams), mesh.n_faces
     plans = {}
     for method in args.methods:
         log.status(f"{path.stem}: {method}")
-        opts = {}
-        if method in planners.AGENTS:
-            opts = {"episodes": args.episodes, "seed": args.seed, "callback": log.episode(method, args.episodes)}
-        p = planners.plan(inst, method, args.rcc, time_limit=args.time_limit, **opts)
-        plans[method] = p
+        run = pipeline.plan(base.replace(method=method, visibility_only=False), vis,
+                            log.episode(method) if method in vmethods.AGENTS else None)
+        p = plans[method] = run.plan
         res.views[method], res.seconds[method] = p.n_views, p.seconds
-        if method in planners.AGENTS:
+        if method in vmethods.AGENTS:
             res.ms_per_episode[method] = p.params["ms_per_episode"]
             res.sources[method] = p.source
-            res.histories[method] = list(log.last_agent.history)
+            res.histories[method] = list(run.agent.history)
         if method == "exact":
             res.lower_bound, res.lp_bound, res.optimal = p.lower_bound, p.lp_bound, p.optimal
     for rcc in args.fig8_rccs:
@@ -92,8 +87,9 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
                 row[method] = res.views[method]
                 continue
             log.status(f"{path.stem}: {method} at RCC {rcc}")
-            opts = {"episodes": args.fig8_episodes, "seed": args.seed} if method in planners.AGENTS else {}
-            row[method] = planners.plan(inst, method, rcc, time_limit=args.fig8_time_limit, **opts).n_views
+            spec = base.replace(method=method, rcc=rcc, visibility_only=False, episodes=args.fig8_episodes,
+                                time_limit=args.fig8_time_limit)
+            row[method] = pipeline.plan(spec, vis).plan.n_views
         res.by_rcc[rcc] = row
     best = min(plans.values(), key=lambda p: p.n_views)
     return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy")}
@@ -117,7 +113,7 @@ def write_table(out: Path, results: list[MeshResult], methods) -> None:
     if "exact" in methods:
         rows.append(("Proven lower bound", [r.lower_bound for r in ok]))
         rows.append(("Optimal", ["yes" if r.optimal else "no" for r in ok]))
-    agents = [m for m in methods if m in planners.AGENTS]
+    agents = [m for m in methods if m in vmethods.AGENTS]
     for m in agents:
         rows.append((f"{LABELS[m]} ms/episode", [_fmt(r.ms_per_episode.get(m)) for r in ok]))
     for m in agents:
@@ -159,7 +155,7 @@ def write_figures(out: Path, results: list[MeshResult], methods) -> None:
     import matplotlib.pyplot as plt
 
     ok = [r for r in results if not r.error]
-    agents = [m for m in methods if m in planners.AGENTS]
+    agents = [m for m in methods if m in vmethods.AGENTS]
     fig, ax = plt.subplots(figsize=(7, 4))
     for m in agents:
         curves = [np.asarray(r.histories[m], float) for r in ok if r.histories.get(m)]
@@ -203,7 +199,6 @@ class Log:
         self._tqdm = tqdm
         self.bar = tqdm(total=total, desc="meshes", unit="mesh", file=sys.stderr, position=0)
         self.step = None
-        self.last_agent = None
 
     def status(self, text: str) -> None:
         self.bar.set_postfix_str(text)
@@ -215,20 +210,22 @@ class Log:
         return self.step
 
     def views(self, name):
-        def update(done, total):
-            if done == 1:
-                self._inner(f"{name}: rendering", total, "view")
-            self.step.update(1)
+        def update(event):
+            if event["done"] == 0:
+                self._inner(f"{name}: rendering", event["total"], "view")
+            self.step.update(event["done"] - self.step.n)
         return update
 
-    def episode(self, method, total):
-        bar = self._inner(method, total, "ep")
+    def episode(self, method):
+        bar = None
 
-        def update(agent):
-            self.last_agent = agent
-            bar.update(1)
-            if agent.episodes_done % 200 == 0:
-                bar.set_postfix(views=agent.history[-1], best=len(agent.best_views))
+        def update(event):
+            nonlocal bar
+            if bar is None:
+                bar = self._inner(method, event["total"], "ep")
+            if event.get("episode"):
+                bar.update(event["episode"] - bar.n)
+                bar.set_postfix(views=event["current_views"], best=event["best_views"], refresh=False)
         return update
 
     def close(self):
@@ -242,7 +239,7 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     paths = expand(args.inputs)
     for m in args.methods:
-        planners.parse_method(m)
+        vmethods.parse_method(m)
     start = time.perf_counter()
     log = Log(len(paths))
     results = []

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..coverage import Instance
 from ..planners import greedy
-from ..planners.plan import meets
+from ..planners.record import meets
 
 State = tuple  # sorted tuple of chosen view indices
 

@@ -1,4 +1,4 @@
-"""Training an agent, planning with its policy (section 4.2), model files, plots.
+"""Training an agent, planning with its policy (section 4.2), model files.
 
 The returned plan is the best of three, so it is never worse than greedy: the learned
 policy's plan, the best complete episode seen in training, and the purely greedy plan.
@@ -15,7 +15,8 @@ import numpy as np
 
 from ..coverage import Instance
 from ..errors import InvalidInputError, ModelFileError
-from ..planners.plan import Plan, check_rcc
+from ..planners import coverage_of, heuristic
+from ..planners.record import Plan, check_rcc
 from .agent import Agent, Config
 from .env import ViewPlanningEnv
 from .mlp import MLP
@@ -23,7 +24,7 @@ from .sarsa import Sarsa
 from .td import TD
 from .watkins_q import WatkinsQ
 
-AGENTS = {"sarsa": Sarsa, "watkins-q": WatkinsQ, "td": TD}
+AGENT_CLASSES = {"sarsa": Sarsa, "watkins-q": WatkinsQ, "td": TD}
 MODEL_FORMAT = 1
 
 
@@ -36,14 +37,14 @@ def instance_key(instance: Instance) -> str:
 
 
 def make_agent(instance: Instance, method: str, rcc: float, config: Config, model=None) -> Agent:
-    if method not in AGENTS:
-        raise InvalidInputError(f"unknown agent {method!r}; use {', '.join(AGENTS)}", "method")
+    if method not in AGENT_CLASSES:
+        raise InvalidInputError(f"unknown agent {method!r}; use {', '.join(AGENT_CLASSES)}", "method")
     net = None
     if model is not None:
         net, saved = load_model(model, instance, method)
         config.hidden, config.lambdas = saved["hidden"], tuple(saved["lambdas"])
     env = ViewPlanningEnv(instance, rcc, config.lambdas)
-    return AGENTS[method](env, config, net)
+    return AGENT_CLASSES[method](env, config, net)
 
 
 def rollout(agent: Agent, start: int) -> tuple[list[int], list[float]]:
@@ -115,10 +116,10 @@ def train(instance: Instance, method: str, rcc: float, episodes: int | None = No
 
 
 def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int | None = None,
-                    seed: int | None = None, model=None, plots=None, progress: bool = False,
+                    seed: int | None = None, model=None, progress: bool = False,
                     start: str = "rollout", callback=None, config: Config | None = None) -> Plan:
-    from ..planners import coverage_of, heuristic
-
+    """Train, then return the best of the policy's plan, the best training episode and greedy;
+    ``params['policy_plan']`` keeps the policy's own views (for the learning plots)."""
     rcc = check_rcc(rcc)
     t0 = time.perf_counter()
     agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config)
@@ -135,17 +136,14 @@ def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int |
                episodes=agent.episodes_done, ms_per_episode=ms,
                params={**agent.config.to_dict(), "start": how, "episodes": agent.episodes_done,
                        "ms_per_episode": ms, "nbv_cache_hit_rate": agent.env.hit_rate,
-                       "policy_views": len(pviews), "greedy_views": g.n_views},
+                       "policy_views": len(pviews), "policy_plan": list(pviews), "greedy_views": g.n_views},
                trace=[f"policy {len(pviews)} views, best episode "
                       f"{len(agent.best_views) if agent.best_views else '-'}, greedy {g.n_views}: {source} wins"])
     out.seconds = time.perf_counter() - t0
-    if plots:
-        write_plots(agent, pviews, Path(plots))
     return out
 
 
 def train_and_save(instance: Instance, method: str, rcc: float, out, **options) -> dict:
-    options.pop("plots", None)
     agent, ms = train(instance, method, rcc, **options)
     save_model(agent, instance, method, out)
     return {"episodes": agent.episodes_done, "ms_per_episode": ms,
@@ -181,40 +179,3 @@ def load_model(path, instance: Instance, method: str) -> tuple[MLP, dict]:
         raise ModelFileError(f"{path}: weights do not fit a {meta['hidden']}-unit network")
     net.theta[:] = theta
     return net, meta
-
-
-def write_plots(agent: Agent, plan_views: list[int], folder: Path) -> list[Path]:
-    """Fig. 7 style learning curve and Fig. 9 style estimated-vs-actual return along the plan."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    folder.mkdir(parents=True, exist_ok=True)
-    h = np.asarray(agent.history, dtype=float)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(h, lw=0.5, alpha=0.4, label="views per episode")
-    if len(h):
-        w = max(1, len(h) // 50)
-        ax.plot(np.arange(w - 1, len(h)), np.convolve(h, np.ones(w) / w, mode="valid"), lw=2,
-                label=f"moving average ({w})")
-    ax.set(xlabel="episode", ylabel="views", title=f"{agent.name}: learning curve")
-    ax.legend()
-    curve = folder / f"{agent.name}_learning_curve.png"
-    fig.savefig(curve, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-
-    states = [tuple(sorted(plan_views[:k])) for k in range(1, len(plan_views) + 1)]
-    estimated = [start_value(agent, s[0]) if len(s) == 1 else
-                 (agent.v(s) if isinstance(agent, TD) else max(agent.q(s, a) for a in range(len(agent.config.lambdas))))
-                 for s in states]
-    actual = [-(len(plan_views) - k + 1) for k in range(1, len(plan_views) + 1)]  # terminal target -1 included
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(range(1, len(states) + 1), actual, "o-", label="actual return")
-    ax.plot(range(1, len(states) + 1), estimated, "s--", label="estimated value")
-    ax.set(xlabel="views chosen", ylabel="return", title=f"{agent.name}: estimated vs actual return")
-    ax.legend()
-    ret = folder / f"{agent.name}_returns.png"
-    fig.savefig(ret, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    return [curve, ret]

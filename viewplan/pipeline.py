@@ -1,0 +1,160 @@
+"""The one pipeline: ``run(spec) -> Result``; mesh -> cameras -> visibility -> instance -> plan.
+
+Every entry point (the Python API, ``viewplan plan | visibility | train``, the report, the
+benchmarks, the server's worker) builds a :class:`~viewplan.spec.JobSpec` and calls :func:`run`
+or one of the steps below it, so a new option is read in exactly one place.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import cameras as vc
+from . import mesh as vm
+from . import visibility as vv
+from .coverage import Instance
+from .errors import Cancelled, InvalidInputError
+from .planners.record import Plan
+from .spec import JobSpec
+
+#: ``progress(event)`` receives dicts: ``{"stage": "visibility", "done": i, "total": n}`` and
+#: ``{"stage": "planning", "episode": k, "total": episodes, "current_views": v, "best_views": b}``.
+Progress = Callable[[dict], None]
+
+
+@dataclass(eq=False)
+class Result:
+    """What a job produced, with the provenance a user needs to trust and reproduce it."""
+
+    spec: JobSpec
+    visibility: vv.Visibility
+    plan: Plan | None = None
+    agent: object | None = None  # the trained agent, when the method learns
+
+    @property
+    def instance(self) -> Instance:
+        return Instance(self.visibility.mesh, self.visibility.seen())
+
+    @property
+    def provenance(self) -> dict:
+        v = self.visibility
+        return {"mesh_hash": v.mesh.hash, "camera_hash": v.cameras.hash,
+                "visibility_key": vv.cache_key(v.mesh, v.cameras, v.settings), "visibility": v.settings.mode}
+
+    def to_dict(self) -> dict:
+        """The plan's fields (``viewplan plan --json``) plus provenance and per-view face counts."""
+        counts = self.visibility.faces_per_view()
+        if self.plan is None:
+            inst = self.instance
+            return {"visibility_only": True, "method": "", "views": [], "n_views": 0,
+                    "n_candidates": self.visibility.n_views, "coverage": 0.0, "rcc": self.spec.rcc,
+                    "coverable_faces": int(inst.coverable.sum()), "view_face_counts": counts.tolist(),
+                    **self.provenance}
+        return {**self.plan.to_dict(), **self.provenance, "view_face_counts": counts[self.plan.views].tolist()}
+
+
+def _checker(progress: Progress | None, cancel: Callable[[], bool] | None):
+    def emit(event: dict) -> None:
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled by request")
+        if progress is not None:
+            progress(event)
+    return emit
+
+
+def load_mesh(spec: JobSpec) -> vm.Mesh:
+    if isinstance(spec.mesh, vm.Mesh):
+        return spec.mesh
+    if spec.mesh is None:
+        raise InvalidInputError("a mesh is required", "mesh")
+    return vm.load(spec.mesh)
+
+
+def cameras_for(spec: JobSpec, mesh: vm.Mesh) -> vc.Cameras:
+    """The spec's candidate cameras: a generator, a JSON file or document, or given cameras."""
+    cams = spec.cameras
+    if isinstance(cams, vc.Cameras):
+        return cams
+    if isinstance(cams, dict):
+        return vc.from_dict({"width": spec.width, "height": spec.height, "yfov_deg": spec.yfov_deg, **cams})
+    return vc.generate(str(cams), mesh, spec.width, spec.height, spec.yfov_deg)
+
+
+def visibility(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bool] | None = None
+               ) -> vv.Visibility:
+    """The spec's visibility matrix: read from a ``.npz``, or rendered (and cached on disk)."""
+    emit = _checker(progress, cancel)
+    if isinstance(spec.mesh, (str, Path)) and Path(spec.mesh).suffix.lower() == ".npz":
+        return vv.load(spec.mesh)
+    mesh = load_mesh(spec)
+    cams = cameras_for(spec, mesh)
+    emit({"stage": "visibility", "done": 0, "total": len(cams)})
+    cache = Path(spec.cache_dir) if spec.cache_dir else None
+    return vv.cached(mesh, cams, spec.settings(), cache, jobs=spec.jobs,
+                     progress=lambda done, total: emit({"stage": "visibility", "done": done, "total": total}))
+
+
+def agent_options(spec: JobSpec, emit: Progress, keep: dict) -> dict:
+    """Options of :func:`viewplan.rl.planning.plan_with_agent` for the spec's agent."""
+    from .rl.agent import Config
+
+    total = spec.episodes if spec.episodes is not None else Config.episodes
+
+    def callback(agent):
+        keep["agent"] = agent
+        if agent.episodes_done % 10 == 0 or agent.episodes_done == total:
+            emit({"stage": "planning", "episode": agent.episodes_done, "total": total,
+                  "current_views": agent.history[-1], "best_views": len(agent.best_views or ())})
+
+    return {"episodes": spec.episodes, "seed": spec.seed, "model": spec.model, "start": spec.start,
+            "callback": callback}
+
+
+def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
+         cancel: Callable[[], bool] | None = None) -> Result:
+    """Plan on a computed visibility with the spec's method and options."""
+    from . import methods
+
+    emit = _checker(progress, cancel)
+    inst = Instance(vis.mesh, vis.seen())
+    name, _ = methods.parse_method(spec.method)
+    keep: dict = {}
+    options = agent_options(spec, emit, keep) if name in methods.AGENTS else {}
+    emit({"stage": "planning", "episode": 0, "total": spec.episodes or 0, "current_views": 0, "best_views": 0})
+    p = methods.plan(inst, spec.method, spec.rcc, time_limit=spec.time_limit, prune_views=spec.prune, **options)
+    p.mesh_hash, p.camera_hash = vis.mesh.hash, vis.cameras.hash
+    return Result(spec, vis, p, keep.get("agent"))
+
+
+def run(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bool] | None = None) -> Result:
+    """Run one job: visibility (cached), then the plan unless ``spec.visibility_only``.
+
+    Parameters
+    ----------
+    progress : callable(dict), optional
+        Receives progress events (see :data:`Progress`).
+    cancel : callable() -> bool, optional
+        Polled with every event; returning True raises :class:`viewplan.errors.Cancelled`.
+    """
+    vis = visibility(spec, progress, cancel)
+    if spec.visibility_only:
+        return Result(spec, vis)
+    result = plan(spec, vis, progress, cancel)
+    if spec.plots and result.agent is not None:
+        from .report.learning import write_plots
+
+        write_plots(result.agent, result.plan.params["policy_plan"], Path(spec.plots))
+    return result
+
+
+def coverage_summary(vis: vv.Visibility) -> dict:
+    """Numbers a user wants after a visibility run."""
+    inst = Instance(vis.mesh, vis.seen())
+    per_view = vis.faces_per_view()
+    return {"faces": vis.mesh.n_faces, "views": vis.n_views, "faces_per_view": float(np.mean(per_view)),
+            "coverable_faces": int(inst.coverable.sum()),
+            "coverable_area_fraction": float(inst.coverable_area / vis.mesh.face_areas.sum())}

@@ -1,0 +1,138 @@
+"""``JobSpec``: everything one planning job needs, with every default in one place.
+
+The CLI flags (:func:`viewplan.cli`), the gRPC ``JobSpec`` message (``proto/viewplan/v1``) and the
+Python API are derived from or checked against these fields (``tests/test_pipeline.py`` fails when
+they disagree). Add a new option here, then read it in :func:`viewplan.pipeline.run`.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import InvalidInputError
+
+#: An upper bound on training episodes a job may ask for (the paper trains 100K).
+MAX_EPISODES = 10_000_000
+STARTS = ("rollout", "value")
+
+
+def _opt(default, help: str, unit: str = "", flag: str | None = None):
+    return field(default=default, metadata={"help": help, "unit": unit, "flag": flag})
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """One planning job: mesh -> cameras -> visibility -> plan.
+
+    Every field has a default (documented beside it, with its unit); ``JobSpec(mesh="part.ply")``
+    plans with greedy at RCC 1.0 on 100 sphere cameras.
+    """
+
+    #: Mesh file (.obj .ply .stl .off .glb .gltf), a visibility ``.npz`` (docs/formats.md), or a
+    #: :class:`viewplan.mesh.Mesh`.
+    mesh: Any = _opt(None, "mesh file or visibility .npz")
+    #: ``sphere:N`` | ``hemisphere:N`` | ``surface:N``, a camera JSON file, a camera JSON document
+    #: (dict, docs/formats.md) or a :class:`viewplan.cameras.Cameras`.
+    cameras: Any = _opt("sphere:100", "sphere:N | hemisphere:N | surface:N | cameras.json")
+    width: int = _opt(640, "image width", "pixels")
+    height: int = _opt(480, "image height", "pixels")
+    yfov_deg: float = _opt(60.0, "vertical field of view", "degrees", flag="--yfov")
+    #: ``surface``: a face is seen when it owns ``min_pixels`` pixels or its centroid is in view and
+    #: unoccluded; ``pixels``: the paper's ID-buffer rule alone (docs/planning.md).
+    visibility: str = _opt("surface", "what counts as seen: surface | pixels")
+    min_pixels: int = _opt(1, "pixels a face needs to count as seen by the ID-buffer rule", "pixels")
+    max_range: float | None = _opt(None, "max camera-to-face distance (unset: no limit)", "mesh units")
+    max_incidence_deg: float | None = _opt(None, "max angle between view ray and face normal (unset: no limit)",
+                                           "degrees", flag="--max-incidence")
+    min_resolution: float | None = _opt(None, "min imaging resolution along the surface (unset: no limit)",
+                                        "pixels per mesh unit")
+    #: Rendering processes, one GL context each; ``None``: all cores. The result is the same for any value.
+    jobs: int | None = _opt(None, "rendering processes (unset: all cores)")
+    method: str = _opt("greedy", "planning method (README: Methods)")
+    rcc: float = _opt(1.0, "relative coverage criterion in (0, 1]", "fraction of coverable area")
+    time_limit: float = _opt(60.0, "time limit of the exact solver", "seconds")
+    #: Training episodes of the learning agents; ``None``: the agent default (the paper's 100,000).
+    episodes: int | None = _opt(None, "training episodes of the agents (unset: 100000)")
+    seed: int = _opt(0, "random seed of the agents")
+    start: str = _opt("rollout", "agents' start view: best rollout over all starts, or the paper's highest value")
+    model: str | None = _opt(None, "load an agent model (.npz)")
+    prune: bool = _opt(False, "drop views whose removal keeps the RCC")
+    #: Stop after the visibility matrix (no plan).
+    visibility_only: bool = _opt(False, "compute the visibility matrix only")
+    #: Write the agent's learning-curve and return plots to this folder.
+    plots: str | None = _opt(None, "write learning-curve plots to this folder")
+    #: Visibility cache folder; ``None``: ``$VIEWPLAN_CACHE_DIR`` or ``~/.cache/viewplan``.
+    cache_dir: str | None = _opt(None, "visibility cache folder")
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Check every field that needs no mesh; raise :class:`InvalidInputError` naming it."""
+        from .cameras import MAX_IMAGE_SIDE
+        from .planners.record import check_rcc
+
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
+                raise InvalidInputError(f"must be an integer in [1, {MAX_IMAGE_SIDE}], got {v!r}", name)
+        if not (_is_real(self.yfov_deg) and 0 < self.yfov_deg < 180):
+            raise InvalidInputError(f"must lie strictly between 0 and 180, got {self.yfov_deg!r}", "yfov_deg")
+        self.settings()  # visibility, min_pixels, max_range, max_incidence_deg, min_resolution
+        if self.jobs is not None and not (_is_int(self.jobs) and self.jobs >= 1):
+            raise InvalidInputError(f"must be an integer >= 1 (unset: all cores), got {self.jobs!r}", "jobs")
+        if not self.visibility_only:
+            from .methods import parse_method
+
+            parse_method(self.method)
+            check_rcc(self.rcc)
+        if not (_is_real(self.time_limit) and 0 < self.time_limit < math.inf):
+            raise InvalidInputError(f"must be a positive number of seconds, got {self.time_limit!r}", "time_limit")
+        if self.episodes is not None and not (_is_int(self.episodes) and 0 <= self.episodes <= MAX_EPISODES):
+            raise InvalidInputError(f"must be an integer in [0, {MAX_EPISODES}], got {self.episodes!r}", "episodes")
+        if not (_is_int(self.seed) and 0 <= self.seed < 2**63):
+            raise InvalidInputError(f"must be a non-negative integer, got {self.seed!r}", "seed")
+        if self.start not in STARTS:
+            raise InvalidInputError(f"must be one of {', '.join(STARTS)}, got {self.start!r}", "start")
+
+    def settings(self):
+        """The :class:`viewplan.visibility.Settings` of this job."""
+        from .visibility import Settings
+
+        return Settings(self.min_pixels, self.max_range, self.max_incidence_deg, self.visibility,
+                        self.min_resolution)
+
+    def replace(self, **changes) -> JobSpec:
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """JSON-able fields (``mesh`` and ``cameras`` must then be paths, specs or JSON documents)."""
+        d = asdict(self)
+        if isinstance(d["mesh"], Path):
+            d["mesh"] = str(d["mesh"])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> JobSpec:
+        """Inverse of :meth:`to_dict`; unknown keys are an error, missing ones take their defaults."""
+        unknown = set(d) - {f.name for f in fields(cls)}
+        if unknown:
+            raise InvalidInputError(f"unknown fields {sorted(unknown)}", "spec")
+        return cls(**d)
+
+
+def defaults() -> dict:
+    """Field name -> default value, the one table every entry point reads."""
+    return {f.name: f.default for f in fields(JobSpec) if f.default is not MISSING}
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
