@@ -137,21 +137,33 @@ class Client:
 
         return self._call(self._stub.UploadMesh, requests(), timeout=max(self.timeout, 600)).mesh_id
 
-    def create_job(self, mesh_id: str, method: str = "greedy", cameras="sphere:100", width: int | None = None,
+    def create_job(self, mesh_id: str, method: str | None = None, cameras=None, width: int | None = None,
                    height: int | None = None, yfov_deg: float | None = None, rcc: float | None = None,
                    seed: int | None = None, episodes: int | None = None, min_pixels: int | None = None,
-                   time_limit: float | None = None, prune: bool = False, visibility_only: bool = False) -> str:
-        """Queue a job; ``cameras`` is a generator spec or a list of dicts
-        (``position``, ``forward`` or ``look_at``, optional ``up``, ``yfov_deg``, ``znear``, ``zfar``)."""
-        if isinstance(cameras, str):
+                   time_limit: float | None = None, prune: bool = False, visibility_only: bool = False,
+                   visibility: str | None = None, max_range: float | None = None,
+                   max_incidence_deg: float | None = None, min_resolution: float | None = None,
+                   start: str | None = None) -> str:
+        """Queue a job. ``None`` leaves a field unset: the server's default applies (documented in
+        the proto). ``cameras`` is a generator spec (``sphere:N``), a list of dicts (``position``,
+        ``forward`` or ``look_at``, optional ``up``, ``yfov_deg``, ``znear``, ``zfar``), or a
+        camera JSON document (``{"cameras": [...]}``, docs/formats.md)."""
+        if isinstance(cameras, dict):
+            cameras = cameras.get("cameras", [])
+        if cameras is None:
+            camera_spec = pb.CameraSpec()
+        elif isinstance(cameras, str):
             camera_spec = pb.CameraSpec(generator=cameras)
         else:
             camera_spec = pb.CameraSpec(list=pb.CameraList(cameras=[pb.Camera(**c) for c in cameras]))
         intr = pb.Intrinsics(**{k: v for k, v in (("width", width), ("height", height), ("yfov_deg", yfov_deg))
                                 if v is not None})
         optional = {k: v for k, v in (("rcc", rcc), ("seed", seed), ("episodes", episodes),
-                                      ("min_pixels", min_pixels), ("time_limit", time_limit)) if v is not None}
-        spec = pb.JobSpec(mesh_id=mesh_id, cameras=camera_spec, intrinsics=intr, method=method, prune=prune,
+                                      ("min_pixels", min_pixels), ("time_limit", time_limit),
+                                      ("max_range", max_range), ("max_incidence_deg", max_incidence_deg),
+                                      ("min_resolution", min_resolution), ("method", method),
+                                      ("visibility", visibility), ("start", start)) if v is not None}
+        spec = pb.JobSpec(mesh_id=mesh_id, cameras=camera_spec, intrinsics=intr, prune=prune,
                           visibility_only=visibility_only, **optional)
         return self._call(self._stub.CreateJob, pb.CreateJobRequest(spec=spec)).job_id
 

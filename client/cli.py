@@ -13,11 +13,32 @@ PLAN_FIELDS = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_ca
                "camera_hash", "view_face_counts")
 
 
+#: Job options: flag -> create_job keyword. Unset flags send nothing: the server's defaults apply.
+JOB_OPTIONS = {"--method": "method", "--cameras": "cameras", "--width": "width", "--height": "height",
+               "--yfov": "yfov_deg", "--rcc": "rcc", "--episodes": "episodes", "--seed": "seed",
+               "--time-limit": "time_limit", "--min-pixels": "min_pixels", "--visibility": "visibility",
+               "--max-range": "max_range", "--max-incidence": "max_incidence_deg",
+               "--min-resolution": "min_resolution", "--start": "start"}
+_TYPES = {"width": int, "height": int, "episodes": int, "seed": int, "min_pixels": int, "yfov_deg": float,
+          "rcc": float, "time_limit": float, "max_range": float, "max_incidence_deg": float, "min_resolution": float}
+
+
+def camera_option(value: str | None):
+    """A generator spec goes as it is; a local camera JSON file is read here and sent as a list."""
+    if value is not None and value.lower().endswith(".json"):
+        try:
+            with open(value) as f:
+                return json.load(f)
+        except (OSError, ValueError) as exc:
+            raise ClientError("INVALID_ARGUMENT", f"cameras: cannot read {value}: {exc}") from None
+    return value
+
+
 def cmd_plan(c: Client, args) -> dict:
     mesh_id = c.upload_mesh(args.mesh)
-    job_id = c.create_job(mesh_id, method=args.method, cameras=args.cameras, width=args.width, height=args.height,
-                          yfov_deg=args.yfov, rcc=args.rcc, seed=args.seed, episodes=args.episodes,
-                          time_limit=args.time_limit, prune=args.prune)
+    options = {key: getattr(args, key) for key in JOB_OPTIONS.values()}
+    options["cameras"] = camera_option(options["cameras"])
+    job_id = c.create_job(mesh_id, prune=args.prune, **options)
     if not args.wait:
         return {"job_id": job_id}
     job = c.wait(job_id, progress=not args.json)
@@ -38,15 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plan", parents=[common], help="upload a mesh and plan views")
     p.add_argument("mesh")
-    p.add_argument("--method", default="greedy")
-    p.add_argument("--cameras", default="sphere:100")
-    p.add_argument("--width", type=int, default=None)
-    p.add_argument("--height", type=int, default=None)
-    p.add_argument("--yfov", type=float, default=None)
-    p.add_argument("--rcc", type=float, default=None)
-    p.add_argument("--episodes", type=int, default=None)
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--time-limit", type=float, default=None)
+    for name, key in JOB_OPTIONS.items():
+        p.add_argument(name, dest=key, type=_TYPES.get(key, str), default=None,
+                       help="unset: the server's default (proto/viewplan/v1/viewplan.proto)")
     p.add_argument("--prune", action="store_true")
     p.add_argument("--wait", action="store_true", help="wait for the plan and print it")
     for name in ("status", "result", "cancel"):

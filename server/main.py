@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import hmac
 import signal
 import sys
@@ -121,34 +120,6 @@ def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_me
     return 0
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--address", default="127.0.0.1:50051", help="host:port (loopback by default)")
-    p.add_argument("--data-dir", default="viewplan-data")
-    p.add_argument("--workers", type=int, default=1, help="jobs run at once, one process each")
-    p.add_argument("--max-mesh-mb", type=float, default=256.0)
-    p.add_argument("--max-queued", type=int, default=64)
-    p.add_argument("--tls-cert", default=None)
-    p.add_argument("--tls-key", default=None)
-    p.add_argument("--token", default=None, help="require 'authorization: Bearer TOKEN'")
-
-
 def run(args) -> int:
     return serve(args.address, args.data_dir, args.workers, args.max_mesh_mb, args.tls_cert, args.tls_key,
                  args.token, args.max_queued)
-
-
-def register(subparsers) -> None:
-    """Hook for the ``viewplan`` CLI (entry point group ``viewplan.commands``)."""
-    p = subparsers.add_parser("serve", help="run the gRPC service")
-    add_arguments(p)
-    p.set_defaults(func=run)
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="viewplan serve")
-    add_arguments(p)
-    return run(p.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

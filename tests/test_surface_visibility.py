@@ -140,3 +140,34 @@ def test_bad_jobs():
     with pytest.raises(InvalidInputError) as err:
         vv.resolve_jobs(0, 100)
     assert err.value.field == "jobs"
+
+
+def test_agrees_with_centroid_ray_casting_on_a_bumpy_surface():
+    """Against an independent answer: Embree rays from the camera to every centroid in view."""
+    from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+    s = trimesh.creation.icosphere(subdivisions=5)
+    v = s.vertices * (1.0 + 0.08 * np.sin(9 * s.vertices[:, [0]]) * np.cos(7 * s.vertices[:, [1]]) *
+                      np.sin(8 * s.vertices[:, [2]]))
+    m = vm.from_arrays(*trimesh.remesh.subdivide(v, s.faces), name="bumpy")  # 81,920 faces, most below a pixel
+    cams = vc.generate("sphere:12", m, 160, 120)
+    vis = vv.compute(m, cams, vv.Settings(mode="surface"))
+    caster = RayMeshIntersector(trimesh.Trimesh(m.vertices, m.faces, process=False))
+    tp = fp = fn = 0
+    for i in range(len(cams)):
+        rel = m.face_centers - cams.position[i]
+        local = rel @ cams.rotation(i)
+        depth = -local[:, 2]
+        t = np.tan(0.5 * cams.yfov[i])
+        inside = (depth > 0) & (np.abs(local[:, 0] / (depth * t * 4 / 3)) < 1) & (np.abs(local[:, 1] / (depth * t)) < 1)
+        faces = np.flatnonzero(inside)
+        dist = np.linalg.norm(rel[faces], axis=1)
+        locs, rays, hit = caster.intersects_location(np.broadcast_to(cams.position[i], (len(faces), 3)),
+                                                     rel[faces] / dist[:, None], multiple_hits=False)
+        first = np.full(len(faces), np.inf)
+        first[rays] = np.linalg.norm(locs - cams.position[i], axis=1)
+        truth = set(faces[first >= dist * (1 - 1e-6)].tolist()) | set(faces[rays[hit == faces[rays]]].tolist())
+        ours = set(vis.pixels.indices[vis.pixels.indptr[i]:vis.pixels.indptr[i + 1]].tolist())
+        tp, fp, fn = tp + len(ours & truth), fp + len(ours - truth), fn + len(truth - ours)
+    precision, recall = tp / (tp + fp), tp / (tp + fn)
+    assert precision > 0.93 and recall > 0.9, (precision, recall)

@@ -23,9 +23,9 @@ def bench_visibility(args) -> int:
     from trimesh.ray.ray_pyembree import RayMeshIntersector
 
     from . import visibility as vv
-    from .cli import spec_from_args
     from .pipeline import cameras_for
     from .render import IdRenderer, pixel_counts
+    from .spec import spec_from_args
 
     spec = spec_from_args(args, mesh=args.mesh, visibility_only=True)
     mesh = vm.load(args.mesh)
@@ -75,7 +75,7 @@ def bench_visibility(args) -> int:
 
 def _instance(args) -> Instance:
     from . import pipeline
-    from .cli import spec_from_args
+    from .spec import spec_from_args
 
     spec = spec_from_args(args, mesh=args.input, visibility_only=True)
     if args.input is None:

@@ -15,7 +15,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 from .errors import InvalidInputError, ViewplanError
-from .spec import JobSpec
+from .spec import JobSpec, spec_from_args
 
 VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "visibility", "min_pixels", "max_range",
                       "max_incidence_deg", "min_resolution", "jobs")
@@ -40,12 +40,6 @@ def add_spec_options(p: argparse.ArgumentParser, names, **defaults) -> None:
             continue
         kind = int if f.type.startswith("int") else float if f.type.startswith("float") else str
         p.add_argument(flag(name), dest=name, type=kind, default=default, help=helptext)
-
-
-def spec_from_args(args, **fixed) -> JobSpec:
-    """The spec of a parsed command line: every spec field the command has, plus ``fixed``."""
-    values = {name: getattr(args, name) for name in SPEC_FIELDS if hasattr(args, name)}
-    return JobSpec(**{**values, **fixed})
 
 
 def progress_bar(desc: str, total: int | None = None, unit: str = "view"):

@@ -125,6 +125,12 @@ class JobSpec:
         return cls(**d)
 
 
+def spec_from_args(args, **fixed) -> JobSpec:
+    """The spec of a parsed command line (an ``argparse.Namespace``): every spec field it has, plus ``fixed``."""
+    values = {f.name: getattr(args, f.name) for f in fields(JobSpec) if hasattr(args, f.name)}
+    return JobSpec(**{**values, **fixed})
+
+
 def defaults() -> dict:
     """Field name -> default value, the one table every entry point reads."""
     return {f.name: f.default for f in fields(JobSpec) if f.default is not MISSING}

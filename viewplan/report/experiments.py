@@ -56,7 +56,7 @@ def expand(inputs) -> list[Path]:
 
 def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
     """All methods on one mesh; returns the numbers and what the pictures need."""
-    from ..cli import spec_from_args
+    from ..spec import spec_from_args
 
     res = MeshResult(path.stem)
     base = spec_from_args(args, mesh=path, visibility_only=True)

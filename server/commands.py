@@ -1,0 +1,35 @@
+"""``viewplan serve`` flags, registered with the ``viewplan`` CLI without importing gRPC or the library."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--address", default="127.0.0.1:50051", help="host:port (loopback by default)")
+    p.add_argument("--data-dir", default="viewplan-data")
+    p.add_argument("--workers", type=int, default=1, help="jobs run at once, one process each")
+    p.add_argument("--max-mesh-mb", type=float, default=256.0)
+    p.add_argument("--max-queued", type=int, default=64)
+    p.add_argument("--tls-cert", default=None)
+    p.add_argument("--tls-key", default=None)
+    p.add_argument("--token", default=None, help="require 'authorization: Bearer TOKEN'")
+
+
+def _run(args) -> int:
+    from .main import run
+
+    return run(args)
+
+
+def register(subparsers) -> None:
+    """Hook for the ``viewplan`` CLI (entry point group ``viewplan.commands``)."""
+    p = subparsers.add_parser("serve", help="run the gRPC service")
+    add_arguments(p)
+    p.set_defaults(func=_run)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="viewplan serve")
+    add_arguments(p)
+    return _run(p.parse_args(argv))
