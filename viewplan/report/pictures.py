@@ -29,11 +29,12 @@ def face_owner(mesh: Mesh, seen, views: list[int]) -> np.ndarray:
 
 
 def render_faces(mesh: Mesh, face_colors: np.ndarray, path, cameras: Cameras | None = None,
-                 views: list[int] | None = None, size=(800, 600), direction=None) -> Path:
-    """Render the mesh with per-face colours and headlight shading; draw selected cameras.
+                 views: list[int] | None = None, size=(800, 600), direction=None, caption: str = "") -> Path:
+    """Render the mesh with per-face colours and headlight shading, framed on the object.
 
-    Uses the exact face-ID renderer, so every pixel shows the colour of the face that is
-    really visible there; camera positions (dots) and view directions (lines) are projected.
+    Uses the exact face-ID renderer, so every pixel shows the colour of the face that is really
+    visible there. Selected cameras are drawn in their palette colour: a dot with its view
+    direction where it falls inside the picture, an arrow at the border pointing to it otherwise.
     """
     from PIL import Image, ImageDraw
 
@@ -41,14 +42,12 @@ def render_faces(mesh: Mesh, face_colors: np.ndarray, path, cameras: Cameras | N
     from ..render import IdRenderer
 
     center, radius = mesh.bounding_sphere
-    reach = radius
-    if cameras is not None and views:
-        reach = max(reach, float(np.linalg.norm(cameras.position[views] - center, axis=1).max()))
     d = np.asarray(direction if direction is not None else (1.0, -1.2, 0.9), dtype=float)
     d /= np.linalg.norm(d)
-    eye = center + d * reach * 2.2
     w, h = size
-    view = make([eye], [center - eye], yfov=np.radians(40), znear=reach * 0.05, zfar=reach * 10, width=w, height=h)
+    fov = np.radians(40)
+    eye = center + d * 1.1 * radius / np.sin(0.5 * fov * min(1.0, w / h))
+    view = make([eye], [center - eye], yfov=fov, znear=radius * 0.05, zfar=radius * 50, width=w, height=h)
     with IdRenderer(mesh, w, h) as r:
         ids = r.render_ids(view, 0)
     shade = 0.35 + 0.65 * np.abs(mesh.face_normals @ -view.forward[0])
@@ -56,18 +55,38 @@ def render_faces(mesh: Mesh, face_colors: np.ndarray, path, cameras: Cameras | N
     hit = ids >= 0
     rgb[hit] = face_colors[ids[hit]] * shade[ids[hit], None]
     img = Image.fromarray((np.clip(rgb, 0, 1) * 255).astype(np.uint8))
+    draw = ImageDraw.Draw(img)
     if cameras is not None and views:
-        draw = ImageDraw.Draw(img)
+        colors = (palette(len(views)) * 200).astype(int)
         pos = cameras.position[views]
-        tips = pos + cameras.forward[views] * 0.35 * radius
-        a, b = _project(view, pos), _project(view, tips)
-        for (x0, y0), (x1, y1) in zip(a, b, strict=True):
-            draw.line([(x0, y0), (x1, y1)], fill=(20, 20, 20), width=2)
-            draw.ellipse([x0 - 4, y0 - 4, x0 + 4, y0 + 4], fill=(200, 0, 0))
+        a, b = _project(view, pos), _project(view, pos + cameras.forward[views] * 0.25 * radius)
+        ahead = (pos - eye) @ view.forward[0] > 0
+        for k, ((x0, y0), (x1, y1)) in enumerate(zip(a, b, strict=True)):
+            c = tuple(colors[k])
+            if ahead[k] and 0 <= x0 < w and 0 <= y0 < h:
+                draw.line([(x0, y0), (x1, y1)], fill=(20, 20, 20), width=2)
+                draw.ellipse([x0 - 5, y0 - 5, x0 + 5, y0 + 5], fill=c, outline=(0, 0, 0))
+            else:
+                _border_arrow(draw, w, h, x0 - w / 2, y0 - h / 2, ahead[k], c)
+    if caption:
+        draw.rectangle([0, 0, w, 18], fill=(255, 255, 255))
+        draw.text((6, 3), caption, fill=(0, 0, 0))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     img.save(path)
     return path
+
+
+def _border_arrow(draw, w, h, dx, dy, ahead, color) -> None:
+    """A small triangle on the picture's border, pointing towards an off-picture camera."""
+    if not ahead:
+        dx, dy = -dx, -dy  # behind the viewer: its projection is mirrored through the centre
+    scale = 1.0 / max(abs(dx) / (w / 2 - 12), abs(dy) / (h / 2 - 12), 1e-9)
+    x, y = w / 2 + dx * scale, h / 2 + dy * scale
+    n = np.hypot(dx, dy) or 1.0
+    ux, uy = dx / n, dy / n
+    tip = (x + 9 * ux, y + 9 * uy)
+    draw.polygon([tip, (x - 6 * uy, y + 6 * ux), (x + 6 * uy, y - 6 * ux)], fill=color, outline=(0, 0, 0))
 
 
 def _project(cams: Cameras, points: np.ndarray) -> np.ndarray:
@@ -78,9 +97,12 @@ def _project(cams: Cameras, points: np.ndarray) -> np.ndarray:
 
 
 def coverage_render(mesh: Mesh, seen, cameras: Cameras, views: list[int], path, **kw) -> Path:
-    """Fig. 5: each face coloured by the selected camera that covers it first; cameras drawn."""
+    """Fig. 5: each face coloured by the first selected camera that covers it (grey: uncovered);
+    the selected cameras drawn in the same colours."""
     owner = face_owner(mesh, seen, views)
     colors = np.where(owner[:, None] >= 0, palette(max(len(views), 1))[np.maximum(owner, 0)], UNCOVERED)
+    kw.setdefault("caption", f"{mesh.name}: {len(views)} views; faces coloured by the first view covering them, "
+                             "grey: not covered")
     return render_faces(mesh, colors, path, cameras, views, **kw)
 
 
