@@ -166,6 +166,9 @@ _WORKER: dict = {}
 
 
 def _worker_init(mesh, cameras, settings) -> None:
+    # one rasteriser thread per process: the processes already fill the cores, and llvmpipe's own
+    # threads would make them contend
+    os.environ.setdefault("LP_NUM_THREADS", "1")
     _WORKER.update(mesh=mesh, cameras=cameras, settings=settings)
 
 
