@@ -95,6 +95,20 @@ def test_upload_in_chunks_job_to_completion_matches_the_library(server, mesh_fil
     assert res["view_face_counts"] == vis.faces_per_view()[local.views].tolist()
 
 
+def test_the_service_takes_every_visibility_setting(server, mesh_file):
+    settings = dict(visibility="pixels", max_range=6.0, max_incidence_deg=75.0, min_resolution=5.0, min_pixels=2)
+    with vcl.Client(server.address) as c:
+        job = c.create_job(c.upload_mesh(mesh_file), method="greedy", **SMALL, **settings)
+        assert c.wait(job)["state"] == "succeeded"
+        res = c.result(job, include_visibility=True)
+    mesh = vm.load(mesh_file)
+    vis = vv.compute(mesh, vc.generate("sphere:20", mesh, 96, 72),
+                     vv.Settings(2, 6.0, 75.0, "pixels", 5.0))
+    assert res["visibility"]["visibility"] == "pixels" and float(res["visibility"]["min_resolution"]) == 5.0
+    assert np.array_equal(res["visibility"]["vis_indices"], vis.pixels.indices)
+    assert res["views"] == methods.plan(Instance(mesh, vis.seen()), "greedy", 1.0).views
+
+
 def test_eight_concurrent_clients(server, mesh_file):
     results, errors = {}, []
 
@@ -157,6 +171,13 @@ def test_bad_input_gets_invalid_argument_and_the_server_stays_healthy(server, me
             c.create_job(mesh_id, rcc=1.5, **SMALL)
         with pytest.raises(vcl.InvalidArgument, match="method"):
             c.create_job(mesh_id, method="nope", **SMALL)
+        for bad, path in [({"visibility": "bogus"}, "spec.visibility"),
+                          ({"min_resolution": 0.0}, "spec.min_resolution"),
+                          ({"min_resolution": float("nan")}, "spec.min_resolution"),
+                          ({"height": 0}, "spec.intrinsics.height"),
+                          ({"max_incidence_deg": 91}, "spec.max_incidence_deg")]:
+            with pytest.raises(vcl.InvalidArgument, match=re.escape(path + ":")):
+                c.create_job(mesh_id, **{**SMALL, **bad})
         with pytest.raises(vcl.NotFound):
             c.create_job("0" * 64, **SMALL)
         with pytest.raises(vcl.NotFound):
