@@ -13,14 +13,13 @@ PLAN_FIELDS = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_ca
                "camera_hash", "view_face_counts")
 
 
-#: Job options: flag -> create_job keyword. Unset flags send nothing: the server's defaults apply.
-JOB_OPTIONS = {"--method": "method", "--cameras": "cameras", "--width": "width", "--height": "height",
-               "--yfov": "yfov_deg", "--rcc": "rcc", "--episodes": "episodes", "--seed": "seed",
-               "--time-limit": "time_limit", "--min-pixels": "min_pixels", "--visibility": "visibility",
-               "--max-range": "max_range", "--max-incidence": "max_incidence_deg",
-               "--min-resolution": "min_resolution", "--start": "start"}
-_TYPES = {"width": int, "height": int, "episodes": int, "seed": int, "min_pixels": int, "yfov_deg": float,
-          "rcc": float, "time_limit": float, "max_range": float, "max_incidence_deg": float, "min_resolution": float}
+#: Job options: flag -> (create_job keyword, type). Unset flags send nothing: the server's defaults apply.
+JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--width": ("width", int),
+               "--height": ("height", int), "--yfov": ("yfov_deg", float), "--rcc": ("rcc", float),
+               "--episodes": ("episodes", int), "--seed": ("seed", int), "--time-limit": ("time_limit", float),
+               "--min-pixels": ("min_pixels", int), "--visibility": ("visibility", str),
+               "--max-range": ("max_range", float), "--max-incidence": ("max_incidence_deg", float),
+               "--min-resolution": ("min_resolution", float), "--start": ("start", str)}
 
 
 def camera_option(value: str | None):
@@ -36,7 +35,7 @@ def camera_option(value: str | None):
 
 def cmd_plan(c: Client, args) -> dict:
     mesh_id = c.upload_mesh(args.mesh)
-    options = {key: getattr(args, key) for key in JOB_OPTIONS.values()}
+    options = {key: getattr(args, key) for key, _ in JOB_OPTIONS.values()}
     options["cameras"] = camera_option(options["cameras"])
     job_id = c.create_job(mesh_id, prune=args.prune, **options)
     if not args.wait:
@@ -59,8 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plan", parents=[common], help="upload a mesh and plan views")
     p.add_argument("mesh")
-    for name, key in JOB_OPTIONS.items():
-        p.add_argument(name, dest=key, type=_TYPES.get(key, str), default=None,
+    for name, (key, kind) in JOB_OPTIONS.items():
+        p.add_argument(name, dest=key, type=kind, default=None,
                        help="unset: the server's default (proto/viewplan/v1/viewplan.proto)")
     p.add_argument("--prune", action="store_true")
     p.add_argument("--wait", action="store_true", help="wait for the plan and print it")

@@ -27,6 +27,11 @@ def proto_path(field: str) -> str:
     return PROTO_PATHS.get(field, f"spec.{field}") if field else "spec"
 
 
+def at_request_path(exc: InvalidInputError) -> InvalidInputError:
+    """The same error, its field renamed to the request path the client sent."""
+    return InvalidInputError(str(exc).removeprefix(f"{exc.field}: "), proto_path(exc.field))
+
+
 @dataclass(frozen=True)
 class StoredJob:
     """What the store keeps of a job request: the mesh it names and the library spec."""
@@ -74,7 +79,7 @@ def spec_from_proto(msg: pb.JobSpec) -> StoredJob:
     try:
         spec = JobSpec(**fields)
     except InvalidInputError as exc:
-        raise InvalidInputError(str(exc).removeprefix(f"{exc.field}: "), proto_path(exc.field)) from None
+        raise at_request_path(exc) from None
     return StoredJob(msg.mesh_id, spec)
 
 

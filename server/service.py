@@ -79,7 +79,7 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
         try:
             pipeline.cameras_for(job.spec, mesh)  # bad cameras fail here, not later in a worker
         except InvalidInputError as exc:
-            raise InvalidInputError(str(exc).removeprefix(f"{exc.field}: "), convert.proto_path(exc.field)) from None
+            raise convert.at_request_path(exc) from None
         job = self.store.create_job(job.to_dict(), self.max_queued)
         if job is None:
             raise ResourceExhausted(f"the job queue is full ({self.max_queued} queued); retry later")

@@ -38,13 +38,11 @@ def proto_defaults() -> dict:
 def json_value(text: str):
     import json
 
-    text = text.replace("generator ", "").strip()
-    return json.loads(text.replace("true", "true").replace("false", "false"))
+    return json.loads(text.replace("generator ", "").strip())
 
 
 def test_proto_documents_the_spec_defaults():
     spec, doc = defaults(), proto_defaults()
-    doc["cameras"] = doc.pop("cameras")
     shared = set(doc) & set(spec)
     assert {"width", "height", "yfov_deg", "rcc", "seed", "episodes", "min_pixels", "time_limit", "visibility",
             "max_range", "max_incidence_deg", "min_resolution", "method", "start", "prune", "cameras",

@@ -61,7 +61,7 @@ class Bars:
         if stage != self.stage:
             self.close()
             unit = "view" if stage == "visibility" else "ep"
-            desc = f"rendering {self.name}" if stage == "visibility" else "training"
+            desc = f"rendering {self.name}" if stage == "visibility" else "planning"
             self.bar, self.stage = progress_bar(desc, total, unit), stage
         if "best_views" in event and event.get("episode"):
             self.bar.set_postfix(views=event["current_views"], best=event["best_views"], refresh=False)
@@ -73,14 +73,20 @@ class Bars:
             self.bar = None
 
 
-def run_spec(spec: JobSpec, visibility_only: bool = False):
+def run_spec(spec: JobSpec):
+    """:func:`viewplan.pipeline.run` with progress bars on stderr."""
     from . import pipeline
 
-    bars = Bars(Path(str(spec.mesh)).stem if spec.mesh is not None else "mesh")
+    bars = Bars(mesh_label(spec))
     try:
-        return pipeline.run(spec.replace(visibility_only=visibility_only) if visibility_only else spec, bars)
+        return pipeline.run(spec, bars)
     finally:
         bars.close()
+
+
+def mesh_label(spec: JobSpec) -> str:
+    """How progress bars name the spec's mesh: a Mesh's name, else the file's stem."""
+    return getattr(spec.mesh, "name", None) or Path(str(spec.mesh)).stem
 
 
 def cmd_visibility(args) -> int:
@@ -127,13 +133,16 @@ def summary(p) -> str:
 
 def cmd_train(args) -> int:
     from . import pipeline
+    from .coverage import Instance
     from .rl import planning
 
     spec = spec_from_args(args, mesh=args.input)
-    bars = Bars("training")
-    vis = pipeline.visibility(spec, bars)
-    bars.close()
-    result = planning.train_and_save(pipeline.Result(spec, vis).instance, spec.method, spec.rcc, args.out,
+    bars = Bars(mesh_label(spec))
+    try:
+        vis = pipeline.visibility(spec, bars)
+    finally:
+        bars.close()
+    result = planning.train_and_save(Instance(vis.mesh, vis.seen()), spec.method, spec.rcc, args.out,
                                      episodes=spec.episodes, seed=spec.seed, model=spec.model, progress=True)
     print(f"{spec.method}: {result['episodes']} episodes, {result['ms_per_episode']:.2f} ms/episode, "
           f"best episode {result['best_views']} views -> {args.out}")
@@ -147,7 +156,7 @@ def cmd_demo(args) -> int:
 
     mesh = vm.builtin("two-boxes")
     base = JobSpec(mesh=mesh, cameras="surface:100", width=320, height=240, jobs=1)  # close-up views:
-    vis = run_spec(base, visibility_only=True).visibility  # greedy is measurably suboptimal here
+    vis = run_spec(base.replace(visibility_only=True)).visibility  # greedy is measurably suboptimal here
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"demo mesh {mesh.name!r}: {mesh.n_faces} faces, {vis.n_views} candidate views (surface:100, 320x240, "

@@ -98,11 +98,9 @@ def visibility(spec: JobSpec, progress: Progress | None = None, cancel: Callable
                      progress=lambda done, total: emit({"stage": "visibility", "done": done, "total": total}))
 
 
-def agent_options(spec: JobSpec, emit: Progress, keep: dict) -> dict:
-    """Options of :func:`viewplan.rl.planning.plan_with_agent` for the spec's agent."""
-    from .rl.agent import Config
-
-    total = spec.episodes if spec.episodes is not None else Config.episodes
+def agent_options(spec: JobSpec, emit: Progress, keep: dict, total: int) -> dict:
+    """Options of :func:`viewplan.rl.planning.plan_with_agent` for the spec's agent, whose
+    per-episode callback emits progress towards ``total`` episodes and keeps the agent."""
 
     def callback(agent):
         keep["agent"] = agent
@@ -123,8 +121,13 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
     inst = Instance(vis.mesh, vis.seen())
     name, _ = methods.parse_method(spec.method)
     keep: dict = {}
-    options = agent_options(spec, emit, keep) if name in methods.AGENTS else {}
-    emit({"stage": "planning", "episode": 0, "total": spec.episodes or 0, "current_views": 0, "best_views": 0})
+    total, options = 0, {}
+    if name in methods.AGENTS:
+        from .rl.agent import Config
+
+        total = spec.episodes if spec.episodes is not None else Config.episodes
+        options = agent_options(spec, emit, keep, total)
+    emit({"stage": "planning", "episode": 0, "total": total, "current_views": 0, "best_views": 0})
     p = methods.plan(inst, spec.method, spec.rcc, time_limit=spec.time_limit, prune_views=spec.prune, **options)
     p.mesh_hash, p.camera_hash = vis.mesh.hash, vis.cameras.hash
     return Result(spec, vis, p, keep.get("agent"))
