@@ -20,6 +20,7 @@ from .spec import JobSpec, spec_from_args
 VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "visibility", "min_pixels", "max_range",
                       "max_incidence_deg", "min_resolution", "jobs")
 AGENT_OPTIONS = ("episodes", "seed", "model")
+TOUR_OPTIONS = ("tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length")
 SPEC_FIELDS = {f.name: f for f in fields(JobSpec)}
 
 
@@ -35,11 +36,28 @@ def add_spec_options(p: argparse.ArgumentParser, names, **defaults) -> None:
         default = defaults.get(name, f.default)
         unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
         helptext = f"{f.metadata['help']}{unit} (default: {default})"
+        if f.type == "bool" and default is True:  # --tour-closed / --tour-open
+            off = flag(name).removesuffix("-closed") + "-open"
+            p.add_argument(flag(name), dest=name, action="store_true", default=True, help=helptext)
+            p.add_argument(off, dest=name, action="store_false", help=f"the opposite of {flag(name)}")
+            continue
         if f.type == "bool":
             p.add_argument(flag(name), dest=name, action="store_true", help=helptext)
             continue
-        kind = int if f.type.startswith("int") else float if f.type.startswith("float") else str
+        kind = (point if f.type.startswith("tuple") else int if f.type.startswith("int")
+                else float if f.type.startswith("float") else str)
         p.add_argument(flag(name), dest=name, type=kind, default=default, help=helptext)
+
+
+def point(text: str) -> tuple:
+    """``x,y,z`` -> a 3-tuple of floats."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"expected x,y,z (three numbers), got {text!r}")
+    return values
 
 
 def progress_bar(desc: str, total: int | None = None, unit: str = "view"):
@@ -175,6 +193,39 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from . import export
+
+    try:
+        plan = json.loads(Path(args.plan).read_text())
+    except (OSError, ValueError) as exc:
+        raise InvalidInputError(f"cannot read a plan JSON from {args.plan}: {exc.__class__.__name__}", "plan") from None
+    mesh = None
+    if args.mesh:
+        from . import mesh as vm
+
+        mesh = vm.load(args.mesh)
+    files = export.write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit,
+                         mesh=mesh)
+    n = len(export.waypoints(plan, args.axes))
+    print(f"{n} waypoints -> {', '.join(map(str, files))}")
+    return 0
+
+
+def add_export_options(p: argparse.ArgumentParser) -> None:
+    """Flags of :func:`viewplan.export.write`, shared with ``viewplan-client export``."""
+    from .export import FORMATS
+
+    p.add_argument("--format", required=True, choices=FORMATS)
+    p.add_argument("--out", required=True, help="output file (mavlink: one file per flight)")
+    p.add_argument("--origin", default=None, help="lat,lon,alt of the mesh origin (degrees, degrees, metres AMSL); "
+                   "required by kml and mavlink")
+    p.add_argument("--axes", default="ENU", help="where the mesh's x, y, z point: one each of E/W, N/S, U/D "
+                   "(default: ENU; a Y-up glTF model: EUS)")
+    p.add_argument("--unit", type=float, default=1.0, help="metres per mesh unit (default: 1.0)")
+    p.add_argument("--mesh", default=None, help="mesh file to draw into the gltf export")
+
+
 def cmd_report(args) -> int:
     from .report import experiments
 
@@ -206,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan views")
     p.add_argument("input", help="mesh file or visibility .npz")
     add_spec_options(p, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit", "prune", "start", "plots")
-                     + AGENT_OPTIONS)
+                     + AGENT_OPTIONS + TOUR_OPTIONS)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_plan)
 
@@ -215,6 +266,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_spec_options(p, VISIBILITY_OPTIONS + ("method", "rcc") + AGENT_OPTIONS, method="td")
     p.add_argument("--out", required=True, help="model file (.npz)")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("export", help="write a plan's waypoints as csv, json, kml, mavlink or gltf")
+    p.add_argument("plan", help="a plan JSON (viewplan plan --json)")
+    add_export_options(p)
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("demo", help="plan a built-in mesh end to end and write pictures")
     p.add_argument("--out", default="viewplan-demo")

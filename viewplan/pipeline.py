@@ -20,6 +20,7 @@ from .coverage import Instance
 from .errors import Cancelled, InvalidInputError
 from .planners.record import Plan
 from .spec import JobSpec
+from .tour import Sphere, Tour, plan_tour
 
 #: ``progress(event)`` receives dicts: ``{"stage": "visibility", "done": i, "total": n}`` and
 #: ``{"stage": "planning", "episode": k, "total": episodes, "current_views": v, "best_views": b}``.
@@ -34,6 +35,7 @@ class Result:
     visibility: vv.Visibility
     plan: Plan | None = None
     agent: object | None = None  # the trained agent, when the method learns
+    tour: Tour | None = None  # when the spec asks for a tour
 
     @property
     def instance(self) -> Instance:
@@ -54,7 +56,27 @@ class Result:
                     "n_candidates": self.visibility.n_views, "coverage": 0.0, "rcc": self.spec.rcc,
                     "coverable_faces": int(inst.coverable.sum()), "view_face_counts": counts.tolist(),
                     **self.provenance}
-        return {**self.plan.to_dict(), **self.provenance, "view_face_counts": counts[self.plan.views].tolist()}
+        center, radius = self.visibility.mesh.bounding_sphere
+        d = {**self.plan.to_dict(), **self.provenance, "view_face_counts": counts[self.plan.views].tolist(),
+             "view_poses": view_poses(self.visibility.cameras, self.plan.views),
+             "object": {"center": center.tolist(), "radius": radius}}
+        if self.tour is not None:
+            d.update(self.tour.to_dict())
+        return d
+
+
+def view_poses(cams: vc.Cameras, views) -> list[dict]:
+    """Pose of each view: position, forward and up (mesh frame), vertical field of view."""
+    return [{"view": int(v), "position": cams.position[v].tolist(), "forward": cams.forward[v].tolist(),
+             "up": cams.up[v].tolist(), "yfov_deg": float(np.degrees(cams.yfov[v]))} for v in views]
+
+
+def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
+    """The plan's views in flying order (and flights), with the spec's tour options."""
+    center, radius = vis.mesh.bounding_sphere
+    sphere = Sphere(center, max(0.0, radius + spec.tour_margin))
+    return plan_tour(plan.views, vis.cameras.position, sphere, spec.tour_start, spec.tour_closed,
+                     spec.max_flight_length)
 
 
 def _checker(progress: Progress | None, cancel: Callable[[], bool] | None):
@@ -130,7 +152,7 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
     emit({"stage": "planning", "episode": 0, "total": total, "current_views": 0, "best_views": 0})
     p = methods.plan(inst, spec.method, spec.rcc, time_limit=spec.time_limit, prune_views=spec.prune, **options)
     p.mesh_hash, p.camera_hash = vis.mesh.hash, vis.cameras.hash
-    return Result(spec, vis, p, keep.get("agent"))
+    return Result(spec, vis, p, keep.get("agent"), tour(spec, vis, p) if spec.wants_tour else None)
 
 
 def run(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bool] | None = None) -> Result:

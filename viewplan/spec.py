@@ -61,6 +61,17 @@ class JobSpec:
     start: str = _opt("rollout", "agents' start view: best rollout over all starts, or the paper's highest value")
     model: str | None = _opt(None, "load an agent model (.npz)")
     prune: bool = _opt(False, "drop views whose removal keeps the RCC")
+    #: Order the selected views into a short tour (docs/flights.md); implied by ``tour_start`` and
+    #: ``max_flight_length``.
+    tour: bool = _opt(False, "order the views into a short tour over the camera positions")
+    #: Take-off point (x, y, z); ``None``: the first view's position.
+    tour_start: tuple | None = _opt(None, "take-off point x,y,z (unset: the first view)", "mesh units")
+    tour_closed: bool = _opt(True, "return to the start at the end of the tour")
+    #: Legs keep out of the mesh's bounding sphere grown by this much (negative shrinks it).
+    tour_margin: float = _opt(0.0, "safety margin added to the object's bounding-sphere radius", "mesh units")
+    #: Split the tour into the fewest closed flights from the start, each at most this long.
+    max_flight_length: float | None = _opt(None, "longest flight, start to start (unset: one flight)",
+                                           "mesh units")
     #: Stop after the visibility matrix (no plan).
     visibility_only: bool = _opt(False, "compute the visibility matrix only")
     #: Write the agent's learning-curve and return plots to this folder.
@@ -98,6 +109,25 @@ class JobSpec:
             raise InvalidInputError(f"must be a non-negative integer, got {self.seed!r}", "seed")
         if self.start not in STARTS:
             raise InvalidInputError(f"must be one of {', '.join(STARTS)}, got {self.start!r}", "start")
+
+        if self.tour_start is not None:
+            try:
+                point = tuple(float(x) for x in self.tour_start)
+            except (TypeError, ValueError):
+                point = ()
+            if len(point) != 3 or not all(map(math.isfinite, point)):
+                raise InvalidInputError(f"must be three finite numbers x,y,z, got {self.tour_start!r}", "tour_start")
+            object.__setattr__(self, "tour_start", point)
+        if not _is_real(self.tour_margin):
+            raise InvalidInputError(f"must be a finite number of mesh units, got {self.tour_margin!r}", "tour_margin")
+        if self.max_flight_length is not None and not (_is_real(self.max_flight_length)
+                                                       and self.max_flight_length > 0):
+            raise InvalidInputError(f"must be a positive number of mesh units, got {self.max_flight_length!r}",
+                                    "max_flight_length")
+
+    @property
+    def wants_tour(self) -> bool:
+        return self.tour or self.tour_start is not None or self.max_flight_length is not None
 
     def settings(self):
         """The :class:`viewplan.visibility.Settings` of this job."""

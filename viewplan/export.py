@@ -1,0 +1,280 @@
+"""Waypoint export of a plan (``viewplan plan --json`` output): CSV, JSON, KML, MAVLink, glTF.
+
+Frame (docs/flights.md): positions are in the mesh's units and axes. ``axes`` names what the mesh's
+x, y and z axes point to, one letter each from E/W, N/S, U/D (default ``ENU``: x east, y north, z up;
+a Y-up glTF model is ``EUS``). Heading is degrees clockwise from north in [0, 360); gimbal pitch is
+degrees above the horizon (-90: straight down). Geo formats (KML, MAVLink) also need ``origin``:
+latitude and longitude (degrees, WGS84) and altitude (metres above mean sea level) of the mesh's
+point (0, 0, 0), and ``unit_m``, metres per mesh unit.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InvalidInputError
+
+FORMATS = ("csv", "json", "kml", "mavlink", "gltf")
+GEO_FORMATS = ("kml", "mavlink")
+_AXIS = {"E": (0, 1), "W": (0, -1), "N": (1, 1), "S": (1, -1), "U": (2, 1), "D": (2, -1)}
+# WGS84
+_A, _F = 6378137.0, 1 / 298.257223563
+_E2 = _F * (2 - _F)
+
+
+def axes_matrix(axes: str) -> np.ndarray:
+    """(3, 3) matrix taking mesh coordinates to east, north, up."""
+    letters = str(axes).upper()
+    m = np.zeros((3, 3))
+    if len(letters) == 3 and all(c in _AXIS for c in letters):
+        for i, c in enumerate(letters):
+            row, sign = _AXIS[c]
+            m[row, i] = sign
+    if sorted(abs(m).argmax(axis=0)) != [0, 1, 2] or abs(m).sum() != 3:
+        raise InvalidInputError(f"must name the mesh's x, y, z axes with one each of E/W, N/S, U/D (like ENU "
+                                f"or EUS), got {axes!r}", "axes")
+    return m
+
+
+def parse_origin(text) -> tuple[float, float, float]:
+    """``lat,lon,alt`` (degrees, degrees, metres) -> a checked 3-tuple."""
+    try:
+        lat, lon, alt = (float(v) for v in (text.split(",") if isinstance(text, str) else text))
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"must be lat,lon,alt (degrees, degrees, metres), got {text!r}", "origin") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)):
+        raise InvalidInputError(f"latitude must lie in [-90, 90] and longitude in [-180, 180], got {text!r}",
+                                "origin")
+    return lat, lon, alt
+
+
+def enu_to_geodetic(enu: np.ndarray, origin) -> np.ndarray:
+    """(n, 3) east/north/up metres about ``origin`` (lat, lon, alt) -> (n, 3) lat, lon (deg), alt (m)."""
+    lat0, lon0, h0 = np.radians(origin[0]), np.radians(origin[1]), origin[2]
+    n0 = _A / np.sqrt(1 - _E2 * np.sin(lat0) ** 2)
+    ecef0 = np.array([(n0 + h0) * np.cos(lat0) * np.cos(lon0), (n0 + h0) * np.cos(lat0) * np.sin(lon0),
+                      (n0 * (1 - _E2) + h0) * np.sin(lat0)])
+    sl, cl, so, co = np.sin(lat0), np.cos(lat0), np.sin(lon0), np.cos(lon0)
+    rot = np.array([[-so, -sl * co, cl * co], [co, -sl * so, cl * so], [0, cl, sl]])  # columns: E, N, U
+    x, y, z = (ecef0 + np.asarray(enu, float) @ rot.T).T
+    lon = np.arctan2(y, x)
+    p = np.hypot(x, y)
+    lat = np.arctan2(z, p * (1 - _E2))
+    for _ in range(8):  # fixed-point iteration; converges to < 1e-12 rad for points near the surface
+        n = _A / np.sqrt(1 - _E2 * np.sin(lat) ** 2)
+        h = p / np.cos(lat) - n
+        lat = np.arctan2(z, p * (1 - _E2 * n / (n + h)))
+    n = _A / np.sqrt(1 - _E2 * np.sin(lat) ** 2)
+    h = p / np.cos(lat) - n
+    return np.stack([np.degrees(lat), np.degrees(lon), h], axis=1)
+
+
+def waypoints(plan: dict, axes: str = "ENU") -> list[dict]:
+    """The plan's waypoints in flying order.
+
+    Each is ``{"seq", "flight", "kind" ("start" | "view" | "transit" | "land"), "view" (or None),
+    "position" (3,), "target" (3,) or None, "heading_deg", "pitch_deg"}``. A view's target is the
+    point on its optical axis nearest the object's centre; a transit point (a detour around the
+    safety sphere) faces along the flight.
+    """
+    m = axes_matrix(axes)
+    poses = {p["view"]: p for p in plan.get("view_poses", [])}
+    missing = [v for v in plan.get("views", []) if v not in poses]
+    if missing or not plan.get("views"):
+        raise InvalidInputError("the plan has no view poses: export the JSON of `viewplan plan --json`", "plan")
+    center = np.asarray(plan.get("object", {}).get("center", [0.0, 0.0, 0.0]), float)
+    out: list[dict] = []
+
+    def add(kind, flight, view, pos, forward):
+        pos = np.asarray(pos, float)
+        target = None
+        if view is not None:
+            f = np.asarray(poses[view]["forward"], float)
+            target = (pos + f * max(float((center - pos) @ f), 1e-9)).tolist()
+        heading, pitch = _angles(m @ np.asarray(forward, float)) if forward is not None else (0.0, 0.0)
+        out.append({"seq": len(out), "flight": flight, "kind": kind, "view": view, "position": pos.tolist(),
+                    "target": target, "heading_deg": heading, "pitch_deg": pitch})
+
+    legs = plan.get("legs")
+    if not legs:  # no tour: the views in plan order
+        for v in plan["views"]:
+            add("view", 0, v, poses[v]["position"], poses[v]["forward"])
+        return out
+    for k, flight in enumerate(_by_flight(legs)):
+        first = flight[0]
+        src = first["from"]
+        view0 = src if src != "start" and k == 0 else None  # later flights take off from the first view again
+        fwd0 = poses[view0]["forward"] if view0 is not None else _direction(first["path"])
+        add("start" if view0 is None else "view", k, view0, first["path"][0], fwd0)
+        for leg in flight:
+            path = leg["path"]
+            for a, b in zip(path[1:-1], path[2:], strict=False):
+                add("transit", k, None, a, np.subtract(b, a))
+            to = leg["to"]
+            if to == "start" or (to == src and leg is flight[-1] and plan.get("tour_closed")):
+                add("land", k, None, path[-1], _direction(path[-2:]))
+            else:
+                add("view", k, to, path[-1], poses[to]["forward"])
+    return out
+
+
+def _by_flight(legs: list[dict]) -> list[list[dict]]:
+    groups: dict[int, list[dict]] = {}
+    for leg in legs:
+        groups.setdefault(leg.get("flight", 0), []).append(leg)
+    return [groups[k] for k in sorted(groups)]
+
+
+def _direction(path) -> np.ndarray:
+    return np.subtract(path[-1], path[0])
+
+
+def _angles(enu: np.ndarray) -> tuple[float, float]:
+    e, n, u = enu
+    horizontal = math.hypot(e, n)
+    heading = math.degrees(math.atan2(e, n)) % 360.0 if horizontal > 1e-12 else 0.0
+    return heading, math.degrees(math.atan2(u, horizontal))
+
+
+def write(plan: dict, fmt: str, out, axes: str = "ENU", origin=None, unit_m: float = 1.0, mesh=None) -> list[Path]:
+    """Write the plan's waypoints as ``fmt`` to ``out``; returns the files written.
+
+    MAVLink writes one mission per flight (``NAME-flight2.waypoints``, ... after the first).
+    ``mesh`` (a :class:`viewplan.mesh.Mesh`, optional) is drawn into the glTF beside the tour.
+    """
+    if fmt not in FORMATS:
+        raise InvalidInputError(f"must be one of {', '.join(FORMATS)}, got {fmt!r}", "format")
+    if not (isinstance(unit_m, int | float) and math.isfinite(unit_m) and unit_m > 0):
+        raise InvalidInputError(f"must be a positive number of metres per mesh unit, got {unit_m!r}", "unit")
+    if fmt in GEO_FORMATS and origin is None:
+        raise InvalidInputError(f"{fmt} needs a geo-reference: the latitude, longitude and altitude of the mesh's "
+                                "origin (lat,lon,alt) and the meaning of its axes", "origin")
+    wps = waypoints(plan, axes)
+    geo = None
+    if origin is not None:
+        lat_lon_alt = parse_origin(origin)
+        enu = np.array([w["position"] for w in wps]) @ axes_matrix(axes).T * unit_m
+        geo = enu_to_geodetic(enu, lat_lon_alt)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return {"csv": _csv, "json": _json, "kml": _kml, "mavlink": _mavlink, "gltf": _gltf}[fmt](
+        plan, wps, geo, out, axes=axes, unit_m=unit_m, mesh=mesh)
+
+
+CSV_COLUMNS = ("seq", "flight", "kind", "view", "x", "y", "z", "target_x", "target_y", "target_z", "heading_deg",
+               "pitch_deg")
+
+
+def _csv(plan, wps, geo, out, **_) -> list[Path]:
+    with open(out, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS + (("lat", "lon", "alt_m") if geo is not None else ()))
+        for i, p in enumerate(wps):
+            t = p["target"] or ["", "", ""]
+            row = [p["seq"], p["flight"], p["kind"], "" if p["view"] is None else p["view"], *p["position"], *t,
+                   f"{p['heading_deg']:.6f}", f"{p['pitch_deg']:.6f}"]
+            if geo is not None:
+                row += [f"{geo[i, 0]:.9f}", f"{geo[i, 1]:.9f}", f"{geo[i, 2]:.4f}"]
+            w.writerow(row)
+    return [out]
+
+
+def _json(plan, wps, geo, out, axes, unit_m, **_) -> list[Path]:
+    if geo is not None:
+        for p, g in zip(wps, geo, strict=True):
+            p["lat"], p["lon"], p["alt_m"] = (float(x) for x in g)
+    doc = {"frame": {"axes": axes, "units": "mesh units", "metres_per_unit": unit_m,
+                     "heading": "degrees clockwise from north", "pitch": "degrees above the horizon"},
+           "n_flights": 1 + max(p["flight"] for p in wps), "tour_length": plan.get("tour_length"), "waypoints": wps}
+    out.write_text(json.dumps(doc, indent=1))
+    return [out]
+
+
+def _kml(plan, wps, geo, out, **_) -> list[Path]:
+    from xml.sax.saxutils import escape
+
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', '<kml xmlns="http://www.opengis.net/kml/2.2">', "<Document>",
+             f"<name>{escape(plan.get('method', 'viewplan'))} plan: {len(plan['views'])} views</name>"]
+    for k in sorted({p["flight"] for p in wps}):
+        idx = [i for i, p in enumerate(wps) if p["flight"] == k]
+        lines += ["<Folder>", f"<name>flight {k + 1}</name>"]
+        for i in idx:
+            p, (lat, lon, alt) = wps[i], geo[i]
+            if p["kind"] == "transit":
+                continue
+            name = f"view {p['view']}" if p["view"] is not None else p["kind"]
+            lines += ["<Placemark>", f"<name>{p['seq']}: {name}</name>",
+                      f"<Camera><longitude>{lon:.9f}</longitude><latitude>{lat:.9f}</latitude>"
+                      f"<altitude>{alt:.4f}</altitude><heading>{p['heading_deg']:.4f}</heading>"
+                      f"<tilt>{90 + p['pitch_deg']:.4f}</tilt><altitudeMode>absolute</altitudeMode></Camera>",
+                      f"<Point><altitudeMode>absolute</altitudeMode><coordinates>{lon:.9f},{lat:.9f},{alt:.4f}"
+                      "</coordinates></Point>", "</Placemark>"]
+        coords = " ".join(f"{geo[i, 1]:.9f},{geo[i, 0]:.9f},{geo[i, 2]:.4f}" for i in idx)
+        lines += ["<Placemark>", f"<name>flight {k + 1} path</name>", "<LineString><altitudeMode>absolute"
+                  f"</altitudeMode><coordinates>{coords}</coordinates></LineString>", "</Placemark>", "</Folder>"]
+    lines += ["</Document>", "</kml>"]
+    out.write_text("\n".join(lines) + "\n")
+    return [out]
+
+
+#: MAVLink commands and frame (common.xml)
+NAV_WAYPOINT, NAV_RTL, GIMBAL_PITCHYAW, IMAGE_START_CAPTURE = 16, 20, 1000, 2000
+FRAME_GLOBAL = 0  # altitudes above mean sea level
+
+
+def _mission_item(rows: list, command: int, frame: int, params, lat=0.0, lon=0.0, alt=0.0) -> None:
+    """One ``QGC WPL 110`` line: index, current, frame, command, param1-4, lat, lon, alt, autocontinue."""
+    rows.append([len(rows), 1 if not rows else 0, frame, command, *params, f"{lat:.9f}", f"{lon:.9f}", f"{alt:.4f}", 1])
+
+
+def _mavlink(plan, wps, geo, out, **_) -> list[Path]:
+    files = []
+    flights = sorted({p["flight"] for p in wps})
+    for k in flights:
+        idx = [i for i, p in enumerate(wps) if p["flight"] == k]
+        rows: list = []
+        _mission_item(rows, NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, 0), *geo[idx[0]])  # home: the take-off point
+        for i in idx[1:] if wps[idx[0]]["kind"] == "start" else idx:
+            p = wps[i]
+            if p["kind"] == "land":
+                _mission_item(rows, NAV_RTL, FRAME_GLOBAL, (0, 0, 0, 0))
+                continue
+            _mission_item(rows, NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, f"{p['heading_deg']:.4f}"), *geo[i])
+            if p["kind"] == "view":  # point the gimbal (MAV_FRAME_MISSION), then take one picture
+                _mission_item(rows, GIMBAL_PITCHYAW, 2, (f"{p['pitch_deg']:.4f}", 0, 0, 0))
+                _mission_item(rows, IMAGE_START_CAPTURE, 2, (0, 0, 1, 0))
+        path = out if k == flights[0] else out.with_name(f"{out.stem}-flight{k + 1}{out.suffix}")
+        path.write_text("QGC WPL 110\n" + "".join("\t".join(str(x) for x in r) + "\n" for r in rows))
+        files.append(path)
+    return files
+
+
+def _gltf(plan, wps, geo, out, mesh=None, **_) -> list[Path]:
+    import trimesh
+
+    scene = trimesh.Scene()
+    if mesh is not None:
+        scene.add_geometry(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False), geom_name="object")
+    pts = np.array([p["position"] for p in wps])
+    segs = [[pts[i], pts[i + 1]] for i in range(len(wps) - 1) if wps[i]["flight"] == wps[i + 1]["flight"]]
+    if segs:
+        scene.add_geometry(trimesh.load_path(np.array(segs)), geom_name="tour")
+    radius = float(plan.get("object", {}).get("radius", 1.0))
+    for pose in plan["view_poses"]:
+        scene.add_geometry(trimesh.load_path(_frustum(pose, 0.15 * radius)), geom_name=f"view {pose['view']}")
+    out.write_bytes(scene.export(file_type="glb"))
+    return [out]
+
+
+def _frustum(pose: dict, depth: float) -> np.ndarray:
+    """(8, 2, 3) line segments of a camera pyramid of the given depth (4:3 aspect)."""
+    p, f, u = (np.asarray(pose[k], float) for k in ("position", "forward", "up"))
+    r = np.cross(f, u)
+    h = depth * math.tan(math.radians(pose.get("yfov_deg", 60.0)) / 2)
+    corners = [p + depth * f + sx * h * 4 / 3 * r + sy * h * u for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    return np.array([[p, c] for c in corners] + [[corners[i], corners[(i + 1) % 4]] for i in range(4)])
