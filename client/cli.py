@@ -1,4 +1,4 @@
-"""``viewplan-client``: plan, status, result, list, cancel, health against a running server."""
+"""``viewplan-client``: plan, status, result, export, list, cancel, health against a running server."""
 
 from __future__ import annotations
 
@@ -6,11 +6,14 @@ import argparse
 import json
 import sys
 
+from viewplan.cli import add_export_options, point
+from viewplan.errors import InvalidInputError
+
 from .api import Client, ClientError
 
 PLAN_FIELDS = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_candidates", "seconds", "optimal",
                "lower_bound", "lp_bound", "source", "episodes", "ms_per_episode", "trace", "params", "mesh_hash",
-               "camera_hash", "view_face_counts")
+               "camera_hash", "view_face_counts", "order", "tour_length", "tour_closed", "tour_start", "flights")
 
 
 #: Job options: flag -> (create_job keyword, type). Unset flags send nothing: the server's defaults apply.
@@ -19,7 +22,9 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
                "--episodes": ("episodes", int), "--seed": ("seed", int), "--time-limit": ("time_limit", float),
                "--min-pixels": ("min_pixels", int), "--visibility": ("visibility", str),
                "--max-range": ("max_range", float), "--max-incidence": ("max_incidence_deg", float),
-               "--min-resolution": ("min_resolution", float), "--start": ("start", str)}
+               "--min-resolution": ("min_resolution", float), "--start": ("start", str),
+               "--tour-start": ("tour_start", point), "--tour-margin": ("tour_margin", float),
+               "--max-flight-length": ("max_flight_length", float)}
 
 
 def camera_option(value: str | None):
@@ -37,7 +42,7 @@ def cmd_plan(c: Client, args) -> dict:
     mesh_id = c.upload_mesh(args.mesh)
     options = {key: getattr(args, key) for key, _ in JOB_OPTIONS.values()}
     options["cameras"] = camera_option(options["cameras"])
-    job_id = c.create_job(mesh_id, prune=args.prune, **options)
+    job_id = c.create_job(mesh_id, prune=args.prune, tour=args.tour, tour_closed=args.tour_closed, **options)
     if not args.wait:
         return {"job_id": job_id}
     job = c.wait(job_id, progress=not args.json)
@@ -47,6 +52,23 @@ def cmd_plan(c: Client, args) -> dict:
     out = {k: result[k] for k in PLAN_FIELDS if k in result}
     out["job_id"] = job_id
     return out
+
+
+def cmd_export(c: Client, args) -> dict:
+    from viewplan import export
+
+    plan = c.result(args.job)
+    try:
+        mesh = None
+        if args.mesh:
+            from viewplan import mesh as vm
+
+            mesh = vm.load(args.mesh)
+        files = export.write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit,
+                             mesh=mesh)
+    except InvalidInputError as exc:
+        raise ClientError("INVALID_ARGUMENT", str(exc)) from None
+    return {"job_id": args.job, "files": [str(f) for f in files]}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -62,11 +84,17 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(name, dest=key, type=kind, default=None,
                        help="unset: the server's default (proto/viewplan/v1/viewplan.proto)")
     p.add_argument("--prune", action="store_true")
+    p.add_argument("--tour", action="store_true", help="order the views into a tour (docs/flights.md)")
+    p.add_argument("--tour-closed", dest="tour_closed", action="store_true", default=None)
+    p.add_argument("--tour-open", dest="tour_closed", action="store_false")
     p.add_argument("--wait", action="store_true", help="wait for the plan and print it")
     for name in ("status", "result", "cancel"):
         q = sub.add_parser(name, parents=[common])
         q.add_argument("job")
     sub.add_parser("list", parents=[common])
+    q = sub.add_parser("export", parents=[common], help="write a finished job's waypoints to a file")
+    q.add_argument("job")
+    add_export_options(q)
     sub.add_parser("health", parents=[common])
     return parser
 
@@ -83,6 +111,8 @@ def main(argv=None) -> int:
                 out = c.result(args.job)
             elif args.command == "cancel":
                 out = c.cancel(args.job)
+            elif args.command == "export":
+                out = cmd_export(c, args)
             elif args.command == "list":
                 out = c.list_jobs()
             else:

@@ -18,7 +18,7 @@ PROTO_PATHS = {"width": "spec.intrinsics.width", "height": "spec.intrinsics.heig
                "yfov_deg": "spec.intrinsics.yfov_deg", "cameras": "spec.cameras", "mesh": "spec.mesh_id"}
 #: Optional scalar fields copied as they are (unset: the JobSpec default).
 _OPTIONAL = ("rcc", "seed", "episodes", "min_pixels", "time_limit", "max_range", "max_incidence_deg",
-             "min_resolution")
+             "min_resolution", "tour_closed", "tour_margin", "max_flight_length")
 #: String fields whose empty value means the default.
 _STRINGS = ("method", "visibility", "start")
 
@@ -58,7 +58,9 @@ def spec_from_proto(msg: pb.JobSpec) -> StoredJob:
     if not msg.mesh_id:
         raise BadRequest("spec.mesh_id: required")
     which = msg.cameras.WhichOneof("source")
-    fields: dict = {"visibility_only": msg.visibility_only, "prune": msg.prune}
+    fields: dict = {"visibility_only": msg.visibility_only, "prune": msg.prune, "tour": msg.tour}
+    if msg.tour_start:
+        fields["tour_start"] = tuple(msg.tour_start)
     if which == "generator":
         if msg.cameras.generator.lower().endswith(".json"):
             raise CameraError("server-side camera files are not allowed; send an explicit list", "spec.cameras")
@@ -104,7 +106,8 @@ def spec_to_proto(job: StoredJob) -> pb.JobSpec:
         list=pb.CameraList(cameras=[pb.Camera(**c) for c in cams["cameras"]]))
     out = pb.JobSpec(mesh_id=job.mesh_id, cameras=camera_spec,
                      intrinsics=pb.Intrinsics(width=spec.width, height=spec.height, yfov_deg=spec.yfov_deg),
-                     visibility_only=spec.visibility_only, prune=spec.prune,
+                     visibility_only=spec.visibility_only, prune=spec.prune, tour=spec.tour,
+                     tour_start=spec.tour_start or (),
                      **{name: getattr(spec, name) for name in _STRINGS})
     for name in _OPTIONAL:
         if getattr(spec, name) is not None:
@@ -127,5 +130,7 @@ def result_to_proto(result: dict) -> pb.Result:
                      rcc=result.get("rcc", 0.0), n_views=result.get("n_views", 0),
                      n_candidates=result.get("n_candidates", 0), seconds=result.get("seconds", 0.0),
                      view_face_counts=result.get("view_face_counts", []), plan_json=json.dumps(result),
-                     visibility_only=result.get("visibility_only", False))
+                     visibility_only=result.get("visibility_only", False), order=result.get("order", []),
+                     tour_length=result.get("tour_length", 0.0),
+                     flights=[pb.Flight(views=f["views"], length=f["length"]) for f in result.get("flights", [])])
 

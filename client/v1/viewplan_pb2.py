@@ -24,15 +24,15 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1aviewplan/v1/viewplan.proto\x12\x0bviewplan.v1\"B\n\nMeshHeader\x12\x10\n\x08\x66ilename\x18\x01 \x01(\t\x12\x12\n\ntotal_size\x18\x02 \x01(\x04\x12\x0e\n\x06sha256\x18\x03 \x01(\t\"W\n\x11UploadMeshRequest\x12)\n\x06header\x18\x01 \x01(\x0b\x32\x17.viewplan.v1.MeshHeaderH\x00\x12\x0f\n\x05\x63hunk\x18\x02 \x01(\x0cH\x00\x42\x06\n\x04part\"^\n\x12UploadMeshResponse\x12\x0f\n\x07mesh_id\x18\x01 \x01(\t\x12\x16\n\x0e\x61lready_stored\x18\x02 \x01(\x08\x12\r\n\x05\x66\x61\x63\x65s\x18\x03 \x01(\x04\x12\x10\n\x08vertices\x18\x04 \x01(\x04\"\xa6\x01\n\x06\x43\x61mera\x12\x10\n\x08position\x18\x01 \x03(\x01\x12\x0f\n\x07\x66orward\x18\x02 \x03(\x01\x12\x0f\n\x07look_at\x18\x03 \x03(\x01\x12\n\n\x02up\x18\x04 \x03(\x01\x12\x15\n\x08yfov_deg\x18\x05 \x01(\x01H\x00\x88\x01\x01\x12\x12\n\x05znear\x18\x06 \x01(\x01H\x01\x88\x01\x01\x12\x11\n\x04zfar\x18\x07 \x01(\x01H\x02\x88\x01\x01\x42\x0b\n\t_yfov_degB\x08\n\x06_znearB\x07\n\x05_zfar\"2\n\nCameraList\x12$\n\x07\x63\x61meras\x18\x01 \x03(\x0b\x32\x13.viewplan.v1.Camera\"T\n\nCameraSpec\x12\x13\n\tgenerator\x18\x01 \x01(\tH\x00\x12\'\n\x04list\x18\x02 \x01(\x0b\x32\x17.viewplan.v1.CameraListH\x00\x42\x08\n\x06source\"n\n\nIntrinsics\x12\x12\n\x05width\x18\x01 \x01(\rH\x00\x88\x01\x01\x12\x13\n\x06height\x18\x02 \x01(\rH\x01\x88\x01\x01\x12\x15\n\x08yfov_deg\x18\x03 \x01(\x01H\x02\x88\x01\x01\x42\x08\n\x06_widthB\t\n\x07_heightB\x0b\n\t_yfov_deg\"\x82\x04\n\x07JobSpec\x12\x0f\n\x07mesh_id\x18\x01 \x01(\t\x12(\n\x07\x63\x61meras\x18\x02 \x01(\x0b\x32\x17.viewplan.v1.CameraSpec\x12+\n\nintrinsics\x18\x03 \x01(\x0b\x32\x17.viewplan.v1.Intrinsics\x12\x17\n\x0fvisibility_only\x18\x04 \x01(\x08\x12\x0e\n\x06method\x18\x05 \x01(\t\x12\x10\n\x03rcc\x18\x06 \x01(\x01H\x00\x88\x01\x01\x12\x11\n\x04seed\x18\x07 \x01(\x04H\x01\x88\x01\x01\x12\x15\n\x08\x65pisodes\x18\x08 \x01(\x04H\x02\x88\x01\x01\x12\x17\n\nmin_pixels\x18\t \x01(\rH\x03\x88\x01\x01\x12\x17\n\ntime_limit\x18\n \x01(\x01H\x04\x88\x01\x01\x12\r\n\x05prune\x18\x0b \x01(\x08\x12\x12\n\nvisibility\x18\x0c \x01(\t\x12\x16\n\tmax_range\x18\r \x01(\x01H\x05\x88\x01\x01\x12\x1e\n\x11max_incidence_deg\x18\x0e \x01(\x01H\x06\x88\x01\x01\x12\x1b\n\x0emin_resolution\x18\x0f \x01(\x01H\x07\x88\x01\x01\x12\r\n\x05start\x18\x10 \x01(\tB\x06\n\x04_rccB\x07\n\x05_seedB\x0b\n\t_episodesB\r\n\x0b_min_pixelsB\r\n\x0b_time_limitB\x0c\n\n_max_rangeB\x14\n\x12_max_incidence_degB\x11\n\x0f_min_resolution\"6\n\x10\x43reateJobRequest\x12\"\n\x04spec\x18\x01 \x01(\x0b\x32\x14.viewplan.v1.JobSpec\"g\n\x08Progress\x12\r\n\x05stage\x18\x01 \x01(\t\x12\x10\n\x08\x66raction\x18\x02 \x01(\x01\x12\x0f\n\x07\x65pisode\x18\x03 \x01(\x04\x12\x15\n\rcurrent_views\x18\x04 \x01(\r\x12\x12\n\nbest_views\x18\x05 \x01(\r\"\xd1\x01\n\x03Job\x12\x0e\n\x06job_id\x18\x01 \x01(\t\x12$\n\x05state\x18\x02 \x01(\x0e\x32\x15.viewplan.v1.JobState\x12\"\n\x04spec\x18\x03 \x01(\x0b\x32\x14.viewplan.v1.JobSpec\x12\'\n\x08progress\x18\x04 \x01(\x0b\x32\x15.viewplan.v1.Progress\x12\r\n\x05\x65rror\x18\x05 \x01(\t\x12\x12\n\ncreated_at\x18\x06 \x01(\x01\x12\x12\n\nupdated_at\x18\x07 \x01(\x01\x12\x10\n\x08\x61ttempts\x18\x08 \x01(\r\"\x1f\n\rGetJobRequest\x12\x0e\n\x06job_id\x18\x01 \x01(\t\"\x11\n\x0fListJobsRequest\"2\n\x10ListJobsResponse\x12\x1e\n\x04jobs\x18\x01 \x03(\x0b\x32\x10.viewplan.v1.Job\"\"\n\x10\x43\x61ncelJobRequest\x12\x0e\n\x06job_id\x18\x01 \x01(\t\"!\n\x0fWatchJobRequest\x12\x0e\n\x06job_id\x18\x01 \x01(\t\")\n\x08JobEvent\x12\x1d\n\x03job\x18\x01 \x01(\x0b\x32\x10.viewplan.v1.Job\">\n\x10GetResultRequest\x12\x0e\n\x06job_id\x18\x01 \x01(\t\x12\x1a\n\x12include_visibility\x18\x02 \x01(\x08\"\xd5\x01\n\x06Result\x12\x0e\n\x06method\x18\x01 \x01(\t\x12\r\n\x05views\x18\x02 \x03(\r\x12\x0f\n\x07lambdas\x18\x03 \x03(\x01\x12\x10\n\x08\x63overage\x18\x04 \x01(\x01\x12\x0b\n\x03rcc\x18\x05 \x01(\x01\x12\x0f\n\x07n_views\x18\x06 \x01(\r\x12\x14\n\x0cn_candidates\x18\x07 \x01(\r\x12\x0f\n\x07seconds\x18\x08 \x01(\x01\x12\x18\n\x10view_face_counts\x18\t \x03(\r\x12\x11\n\tplan_json\x18\n \x01(\t\x12\x17\n\x0fvisibility_only\x18\x0b \x01(\x08\"C\n\x0fVisibilityChunk\x12\x0e\n\x06offset\x18\x01 \x01(\x04\x12\x12\n\ntotal_size\x18\x02 \x01(\x04\x12\x0c\n\x04\x64\x61ta\x18\x03 \x01(\x0c\"p\n\x0bResultChunk\x12%\n\x06result\x18\x01 \x01(\x0b\x32\x13.viewplan.v1.ResultH\x00\x12\x32\n\nvisibility\x18\x02 \x01(\x0b\x32\x1c.viewplan.v1.VisibilityChunkH\x00\x42\x06\n\x04part*\x9a\x01\n\x08JobState\x12\x19\n\x15JOB_STATE_UNSPECIFIED\x10\x00\x12\x14\n\x10JOB_STATE_QUEUED\x10\x01\x12\x15\n\x11JOB_STATE_RUNNING\x10\x02\x12\x17\n\x13JOB_STATE_SUCCEEDED\x10\x03\x12\x14\n\x10JOB_STATE_FAILED\x10\x04\x12\x17\n\x13JOB_STATE_CANCELLED\x10\x05\x32\xe6\x03\n\x0bViewPlanner\x12O\n\nUploadMesh\x12\x1e.viewplan.v1.UploadMeshRequest\x1a\x1f.viewplan.v1.UploadMeshResponse(\x01\x12<\n\tCreateJob\x12\x1d.viewplan.v1.CreateJobRequest\x1a\x10.viewplan.v1.Job\x12\x36\n\x06GetJob\x12\x1a.viewplan.v1.GetJobRequest\x1a\x10.viewplan.v1.Job\x12G\n\x08ListJobs\x12\x1c.viewplan.v1.ListJobsRequest\x1a\x1d.viewplan.v1.ListJobsResponse\x12<\n\tCancelJob\x12\x1d.viewplan.v1.CancelJobRequest\x1a\x10.viewplan.v1.Job\x12\x41\n\x08WatchJob\x12\x1c.viewplan.v1.WatchJobRequest\x1a\x15.viewplan.v1.JobEvent0\x01\x12\x46\n\tGetResult\x12\x1d.viewplan.v1.GetResultRequest\x1a\x18.viewplan.v1.ResultChunk0\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1aviewplan/v1/viewplan.proto\x12\x0bviewplan.v1\"B\n\nMeshHeader\x12\x10\n\x08\x66ilename\x18\x01 \x01(\t\x12\x12\n\ntotal_size\x18\x02 \x01(\x04\x12\x0e\n\x06sha256\x18\x03 \x01(\t\"W\n\x11UploadMeshRequest\x12)\n\x06header\x18\x01 \x01(\x0b\x32\x17.viewplan.v1.MeshHeaderH\x00\x12\x0f\n\x05\x63hunk\x18\x02 \x01(\x0cH\x00\x42\x06\n\x04part\"^\n\x12UploadMeshResponse\x12\x0f\n\x07mesh_id\x18\x01 \x01(\t\x12\x16\n\x0e\x61lready_stored\x18\x02 \x01(\x08\x12\r\n\x05\x66\x61\x63\x65s\x18\x03 \x01(\x04\x12\x10\n\x08vertices\x18\x04 \x01(\x04\"\xa6\x01\n\x06\x43\x61mera\x12\x10\n\x08position\x18\x01 \x03(\x01\x12\x0f\n\x07\x66orward\x18\x02 \x03(\x01\x12\x0f\n\x07look_at\x18\x03 \x03(\x01\x12\n\n\x02up\x18\x04 \x03(\x01\x12\x15\n\x08yfov_deg\x18\x05 \x01(\x01H\x00\x88\x01\x01\x12\x12\n\x05znear\x18\x06 \x01(\x01H\x01\x88\x01\x01\x12\x11\n\x04zfar\x18\x07 \x01(\x01H\x02\x88\x01\x01\x42\x0b\n\t_yfov_degB\x08\n\x06_znearB\x07\n\x05_zfar\"2\n\nCameraList\x12$\n\x07\x63\x61meras\x18\x01 \x03(\x0b\x32\x13.viewplan.v1.Camera\"T\n\nCameraSpec\x12\x13\n\tgenerator\x18\x01 \x01(\tH\x00\x12\'\n\x04list\x18\x02 \x01(\x0b\x32\x17.viewplan.v1.CameraListH\x00\x42\x08\n\x06source\"n\n\nIntrinsics\x12\x12\n\x05width\x18\x01 \x01(\rH\x00\x88\x01\x01\x12\x13\n\x06height\x18\x02 \x01(\rH\x01\x88\x01\x01\x12\x15\n\x08yfov_deg\x18\x03 \x01(\x01H\x02\x88\x01\x01\x42\x08\n\x06_widthB\t\n\x07_heightB\x0b\n\t_yfov_deg\"\xae\x05\n\x07JobSpec\x12\x0f\n\x07mesh_id\x18\x01 \x01(\t\x12(\n\x07\x63\x61meras\x18\x02 \x01(\x0b\x32\x17.viewplan.v1.CameraSpec\x12+\n\nintrinsics\x18\x03 \x01(\x0b\x32\x17.viewplan.v1.Intrinsics\x12\x17\n\x0fvisibility_only\x18\x04 \x01(\x08\x12\x0e\n\x06method\x18\x05 \x01(\t\x12\x10\n\x03rcc\x18\x06 \x01(\x01H\x00\x88\x01\x01\x12\x11\n\x04seed\x18\x07 \x01(\x04H\x01\x88\x01\x01\x12\x15\n\x08\x65pisodes\x18\x08 \x01(\x04H\x02\x88\x01\x01\x12\x17\n\nmin_pixels\x18\t \x01(\rH\x03\x88\x01\x01\x12\x17\n\ntime_limit\x18\n \x01(\x01H\x04\x88\x01\x01\x12\r\n\x05prune\x18\x0b \x01(\x08\x12\x12\n\nvisibility\x18\x0c \x01(\t\x12\x16\n\tmax_range\x18\r \x01(\x01H\x05\x88\x01\x01\x12\x1e\n\x11max_incidence_deg\x18\x0e \x01(\x01H\x06\x88\x01\x01\x12\x1b\n\x0emin_resolution\x18\x0f \x01(\x01H\x07\x88\x01\x01\x12\r\n\x05start\x18\x10 \x01(\t\x12\x0c\n\x04tour\x18\x11 \x01(\x08\x12\x12\n\ntour_start\x18\x12 \x03(\x01\x12\x18\n\x0btour_closed\x18\x13 \x01(\x08H\x08\x88\x01\x01\x12\x18\n\x0btour_margin\x18\x14 \x01(\x01H\t\x88\x01\x01\x12\x1e\n\x11max_flight_length\x18\x15 \x01(\x01H\n\x88\x01\x01\x42\x06\n\x04_rccB\x07\n\x05_seedB\x0b\n\t_episodesB\r\n\x0b_min_pixelsB\r\n\x0b_time_limitB\x0c\n\n_max_rangeB\x14\n\x12_max_incidence_degB\x11\n\x0f_min_resolutionB\x0e\n\x0c_tour_closedB\x0e\n\x0c_tour_marginB\x14\n\x12_max_flight_length\"6\n\x10\x43reateJobRequest\x12\"\n\x04spec\x18\x01 \x01(\x0b\x32\x14.viewplan.v1.JobSpec\"g\n\x08Progress\x12\r\n\x05stage\x18\x01 \x01(\t\x12\x10\n\x08\x66raction\x18\x02 \x01(\x01\x12\x0f\n\x07\x65pisode\x18\x03 \x01(\x04\x12\x15\n\rcurrent_views\x18\x04 \x01(\r\x12\x12\n\nbest_views\x18\x05 \x01(\r\"\xd1\x01\n\x03Job\x12\x0e\n\x06job_id\x18\x01 \x01(\t\x12$\n\x05state\x18\x02 \x01(\x0e\x32\x15.viewplan.v1.JobState\x12\"\n\x04spec\x18\x03 \x01(\x0b\x32\x14.viewplan.v1.JobSpec\x12\'\n\x08progress\x18\x04 \x01(\x0b\x32\x15.viewplan.v1.Progress\x12\r\n\x05\x65rror\x18\x05 \x01(\t\x12\x12\n\ncreated_at\x18\x06 \x01(\x01\x12\x12\n\nupdated_at\x18\x07 \x01(\x01\x12\x10\n\x08\x61ttempts\x18\x08 \x01(\r\"\x1f\n\rGetJobRequest\x12\x0e\n\x06job_id\x18\x01 \x01(\t\"\x11\n\x0fListJobsRequest\"2\n\x10ListJobsResponse\x12\x1e\n\x04jobs\x18\x01 \x03(\x0b\x32\x10.viewplan.v1.Job\"\"\n\x10\x43\x61ncelJobRequest\x12\x0e\n\x06job_id\x18\x01 \x01(\t\"!\n\x0fWatchJobRequest\x12\x0e\n\x06job_id\x18\x01 \x01(\t\")\n\x08JobEvent\x12\x1d\n\x03job\x18\x01 \x01(\x0b\x32\x10.viewplan.v1.Job\">\n\x10GetResultRequest\x12\x0e\n\x06job_id\x18\x01 \x01(\t\x12\x1a\n\x12include_visibility\x18\x02 \x01(\x08\"\x9f\x02\n\x06Result\x12\x0e\n\x06method\x18\x01 \x01(\t\x12\r\n\x05views\x18\x02 \x03(\r\x12\x0f\n\x07lambdas\x18\x03 \x03(\x01\x12\x10\n\x08\x63overage\x18\x04 \x01(\x01\x12\x0b\n\x03rcc\x18\x05 \x01(\x01\x12\x0f\n\x07n_views\x18\x06 \x01(\r\x12\x14\n\x0cn_candidates\x18\x07 \x01(\r\x12\x0f\n\x07seconds\x18\x08 \x01(\x01\x12\x18\n\x10view_face_counts\x18\t \x03(\r\x12\x11\n\tplan_json\x18\n \x01(\t\x12\x17\n\x0fvisibility_only\x18\x0b \x01(\x08\x12\r\n\x05order\x18\x0c \x03(\r\x12\x13\n\x0btour_length\x18\r \x01(\x01\x12$\n\x07\x66lights\x18\x0e \x03(\x0b\x32\x13.viewplan.v1.Flight\"\'\n\x06\x46light\x12\r\n\x05views\x18\x01 \x03(\r\x12\x0e\n\x06length\x18\x02 \x01(\x01\"C\n\x0fVisibilityChunk\x12\x0e\n\x06offset\x18\x01 \x01(\x04\x12\x12\n\ntotal_size\x18\x02 \x01(\x04\x12\x0c\n\x04\x64\x61ta\x18\x03 \x01(\x0c\"p\n\x0bResultChunk\x12%\n\x06result\x18\x01 \x01(\x0b\x32\x13.viewplan.v1.ResultH\x00\x12\x32\n\nvisibility\x18\x02 \x01(\x0b\x32\x1c.viewplan.v1.VisibilityChunkH\x00\x42\x06\n\x04part*\x9a\x01\n\x08JobState\x12\x19\n\x15JOB_STATE_UNSPECIFIED\x10\x00\x12\x14\n\x10JOB_STATE_QUEUED\x10\x01\x12\x15\n\x11JOB_STATE_RUNNING\x10\x02\x12\x17\n\x13JOB_STATE_SUCCEEDED\x10\x03\x12\x14\n\x10JOB_STATE_FAILED\x10\x04\x12\x17\n\x13JOB_STATE_CANCELLED\x10\x05\x32\xe6\x03\n\x0bViewPlanner\x12O\n\nUploadMesh\x12\x1e.viewplan.v1.UploadMeshRequest\x1a\x1f.viewplan.v1.UploadMeshResponse(\x01\x12<\n\tCreateJob\x12\x1d.viewplan.v1.CreateJobRequest\x1a\x10.viewplan.v1.Job\x12\x36\n\x06GetJob\x12\x1a.viewplan.v1.GetJobRequest\x1a\x10.viewplan.v1.Job\x12G\n\x08ListJobs\x12\x1c.viewplan.v1.ListJobsRequest\x1a\x1d.viewplan.v1.ListJobsResponse\x12<\n\tCancelJob\x12\x1d.viewplan.v1.CancelJobRequest\x1a\x10.viewplan.v1.Job\x12\x41\n\x08WatchJob\x12\x1c.viewplan.v1.WatchJobRequest\x1a\x15.viewplan.v1.JobEvent0\x01\x12\x46\n\tGetResult\x12\x1d.viewplan.v1.GetResultRequest\x1a\x18.viewplan.v1.ResultChunk0\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'viewplan.v1.viewplan_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_JOBSTATE']._serialized_start=2287
-  _globals['_JOBSTATE']._serialized_end=2441
+  _globals['_JOBSTATE']._serialized_start=2574
+  _globals['_JOBSTATE']._serialized_end=2728
   _globals['_MESHHEADER']._serialized_start=43
   _globals['_MESHHEADER']._serialized_end=109
   _globals['_UPLOADMESHREQUEST']._serialized_start=111
@@ -48,33 +48,35 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_INTRINSICS']._serialized_start=603
   _globals['_INTRINSICS']._serialized_end=713
   _globals['_JOBSPEC']._serialized_start=716
-  _globals['_JOBSPEC']._serialized_end=1230
-  _globals['_CREATEJOBREQUEST']._serialized_start=1232
-  _globals['_CREATEJOBREQUEST']._serialized_end=1286
-  _globals['_PROGRESS']._serialized_start=1288
-  _globals['_PROGRESS']._serialized_end=1391
-  _globals['_JOB']._serialized_start=1394
-  _globals['_JOB']._serialized_end=1603
-  _globals['_GETJOBREQUEST']._serialized_start=1605
-  _globals['_GETJOBREQUEST']._serialized_end=1636
-  _globals['_LISTJOBSREQUEST']._serialized_start=1638
-  _globals['_LISTJOBSREQUEST']._serialized_end=1655
-  _globals['_LISTJOBSRESPONSE']._serialized_start=1657
-  _globals['_LISTJOBSRESPONSE']._serialized_end=1707
-  _globals['_CANCELJOBREQUEST']._serialized_start=1709
-  _globals['_CANCELJOBREQUEST']._serialized_end=1743
-  _globals['_WATCHJOBREQUEST']._serialized_start=1745
-  _globals['_WATCHJOBREQUEST']._serialized_end=1778
-  _globals['_JOBEVENT']._serialized_start=1780
-  _globals['_JOBEVENT']._serialized_end=1821
-  _globals['_GETRESULTREQUEST']._serialized_start=1823
-  _globals['_GETRESULTREQUEST']._serialized_end=1885
-  _globals['_RESULT']._serialized_start=1888
-  _globals['_RESULT']._serialized_end=2101
-  _globals['_VISIBILITYCHUNK']._serialized_start=2103
-  _globals['_VISIBILITYCHUNK']._serialized_end=2170
-  _globals['_RESULTCHUNK']._serialized_start=2172
-  _globals['_RESULTCHUNK']._serialized_end=2284
-  _globals['_VIEWPLANNER']._serialized_start=2444
-  _globals['_VIEWPLANNER']._serialized_end=2930
+  _globals['_JOBSPEC']._serialized_end=1402
+  _globals['_CREATEJOBREQUEST']._serialized_start=1404
+  _globals['_CREATEJOBREQUEST']._serialized_end=1458
+  _globals['_PROGRESS']._serialized_start=1460
+  _globals['_PROGRESS']._serialized_end=1563
+  _globals['_JOB']._serialized_start=1566
+  _globals['_JOB']._serialized_end=1775
+  _globals['_GETJOBREQUEST']._serialized_start=1777
+  _globals['_GETJOBREQUEST']._serialized_end=1808
+  _globals['_LISTJOBSREQUEST']._serialized_start=1810
+  _globals['_LISTJOBSREQUEST']._serialized_end=1827
+  _globals['_LISTJOBSRESPONSE']._serialized_start=1829
+  _globals['_LISTJOBSRESPONSE']._serialized_end=1879
+  _globals['_CANCELJOBREQUEST']._serialized_start=1881
+  _globals['_CANCELJOBREQUEST']._serialized_end=1915
+  _globals['_WATCHJOBREQUEST']._serialized_start=1917
+  _globals['_WATCHJOBREQUEST']._serialized_end=1950
+  _globals['_JOBEVENT']._serialized_start=1952
+  _globals['_JOBEVENT']._serialized_end=1993
+  _globals['_GETRESULTREQUEST']._serialized_start=1995
+  _globals['_GETRESULTREQUEST']._serialized_end=2057
+  _globals['_RESULT']._serialized_start=2060
+  _globals['_RESULT']._serialized_end=2347
+  _globals['_FLIGHT']._serialized_start=2349
+  _globals['_FLIGHT']._serialized_end=2388
+  _globals['_VISIBILITYCHUNK']._serialized_start=2390
+  _globals['_VISIBILITYCHUNK']._serialized_end=2457
+  _globals['_RESULTCHUNK']._serialized_start=2459
+  _globals['_RESULTCHUNK']._serialized_end=2571
+  _globals['_VIEWPLANNER']._serialized_start=2731
+  _globals['_VIEWPLANNER']._serialized_end=3217
 # @@protoc_insertion_point(module_scope)

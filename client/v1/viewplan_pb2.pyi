@@ -95,7 +95,7 @@ class Intrinsics(_message.Message):
     def __init__(self, width: _Optional[int] = ..., height: _Optional[int] = ..., yfov_deg: _Optional[float] = ...) -> None: ...
 
 class JobSpec(_message.Message):
-    __slots__ = ("mesh_id", "cameras", "intrinsics", "visibility_only", "method", "rcc", "seed", "episodes", "min_pixels", "time_limit", "prune", "visibility", "max_range", "max_incidence_deg", "min_resolution", "start")
+    __slots__ = ("mesh_id", "cameras", "intrinsics", "visibility_only", "method", "rcc", "seed", "episodes", "min_pixels", "time_limit", "prune", "visibility", "max_range", "max_incidence_deg", "min_resolution", "start", "tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length")
     MESH_ID_FIELD_NUMBER: _ClassVar[int]
     CAMERAS_FIELD_NUMBER: _ClassVar[int]
     INTRINSICS_FIELD_NUMBER: _ClassVar[int]
@@ -112,6 +112,11 @@ class JobSpec(_message.Message):
     MAX_INCIDENCE_DEG_FIELD_NUMBER: _ClassVar[int]
     MIN_RESOLUTION_FIELD_NUMBER: _ClassVar[int]
     START_FIELD_NUMBER: _ClassVar[int]
+    TOUR_FIELD_NUMBER: _ClassVar[int]
+    TOUR_START_FIELD_NUMBER: _ClassVar[int]
+    TOUR_CLOSED_FIELD_NUMBER: _ClassVar[int]
+    TOUR_MARGIN_FIELD_NUMBER: _ClassVar[int]
+    MAX_FLIGHT_LENGTH_FIELD_NUMBER: _ClassVar[int]
     mesh_id: str
     cameras: CameraSpec
     intrinsics: Intrinsics
@@ -128,7 +133,12 @@ class JobSpec(_message.Message):
     max_incidence_deg: float
     min_resolution: float
     start: str
-    def __init__(self, mesh_id: _Optional[str] = ..., cameras: _Optional[_Union[CameraSpec, _Mapping]] = ..., intrinsics: _Optional[_Union[Intrinsics, _Mapping]] = ..., visibility_only: _Optional[bool] = ..., method: _Optional[str] = ..., rcc: _Optional[float] = ..., seed: _Optional[int] = ..., episodes: _Optional[int] = ..., min_pixels: _Optional[int] = ..., time_limit: _Optional[float] = ..., prune: _Optional[bool] = ..., visibility: _Optional[str] = ..., max_range: _Optional[float] = ..., max_incidence_deg: _Optional[float] = ..., min_resolution: _Optional[float] = ..., start: _Optional[str] = ...) -> None: ...
+    tour: bool
+    tour_start: _containers.RepeatedScalarFieldContainer[float]
+    tour_closed: bool
+    tour_margin: float
+    max_flight_length: float
+    def __init__(self, mesh_id: _Optional[str] = ..., cameras: _Optional[_Union[CameraSpec, _Mapping]] = ..., intrinsics: _Optional[_Union[Intrinsics, _Mapping]] = ..., visibility_only: _Optional[bool] = ..., method: _Optional[str] = ..., rcc: _Optional[float] = ..., seed: _Optional[int] = ..., episodes: _Optional[int] = ..., min_pixels: _Optional[int] = ..., time_limit: _Optional[float] = ..., prune: _Optional[bool] = ..., visibility: _Optional[str] = ..., max_range: _Optional[float] = ..., max_incidence_deg: _Optional[float] = ..., min_resolution: _Optional[float] = ..., start: _Optional[str] = ..., tour: _Optional[bool] = ..., tour_start: _Optional[_Iterable[float]] = ..., tour_closed: _Optional[bool] = ..., tour_margin: _Optional[float] = ..., max_flight_length: _Optional[float] = ...) -> None: ...
 
 class CreateJobRequest(_message.Message):
     __slots__ = ("spec",)
@@ -213,7 +223,7 @@ class GetResultRequest(_message.Message):
     def __init__(self, job_id: _Optional[str] = ..., include_visibility: _Optional[bool] = ...) -> None: ...
 
 class Result(_message.Message):
-    __slots__ = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_candidates", "seconds", "view_face_counts", "plan_json", "visibility_only")
+    __slots__ = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_candidates", "seconds", "view_face_counts", "plan_json", "visibility_only", "order", "tour_length", "flights")
     METHOD_FIELD_NUMBER: _ClassVar[int]
     VIEWS_FIELD_NUMBER: _ClassVar[int]
     LAMBDAS_FIELD_NUMBER: _ClassVar[int]
@@ -225,6 +235,9 @@ class Result(_message.Message):
     VIEW_FACE_COUNTS_FIELD_NUMBER: _ClassVar[int]
     PLAN_JSON_FIELD_NUMBER: _ClassVar[int]
     VISIBILITY_ONLY_FIELD_NUMBER: _ClassVar[int]
+    ORDER_FIELD_NUMBER: _ClassVar[int]
+    TOUR_LENGTH_FIELD_NUMBER: _ClassVar[int]
+    FLIGHTS_FIELD_NUMBER: _ClassVar[int]
     method: str
     views: _containers.RepeatedScalarFieldContainer[int]
     lambdas: _containers.RepeatedScalarFieldContainer[float]
@@ -236,7 +249,18 @@ class Result(_message.Message):
     view_face_counts: _containers.RepeatedScalarFieldContainer[int]
     plan_json: str
     visibility_only: bool
-    def __init__(self, method: _Optional[str] = ..., views: _Optional[_Iterable[int]] = ..., lambdas: _Optional[_Iterable[float]] = ..., coverage: _Optional[float] = ..., rcc: _Optional[float] = ..., n_views: _Optional[int] = ..., n_candidates: _Optional[int] = ..., seconds: _Optional[float] = ..., view_face_counts: _Optional[_Iterable[int]] = ..., plan_json: _Optional[str] = ..., visibility_only: _Optional[bool] = ...) -> None: ...
+    order: _containers.RepeatedScalarFieldContainer[int]
+    tour_length: float
+    flights: _containers.RepeatedCompositeFieldContainer[Flight]
+    def __init__(self, method: _Optional[str] = ..., views: _Optional[_Iterable[int]] = ..., lambdas: _Optional[_Iterable[float]] = ..., coverage: _Optional[float] = ..., rcc: _Optional[float] = ..., n_views: _Optional[int] = ..., n_candidates: _Optional[int] = ..., seconds: _Optional[float] = ..., view_face_counts: _Optional[_Iterable[int]] = ..., plan_json: _Optional[str] = ..., visibility_only: _Optional[bool] = ..., order: _Optional[_Iterable[int]] = ..., tour_length: _Optional[float] = ..., flights: _Optional[_Iterable[_Union[Flight, _Mapping]]] = ...) -> None: ...
+
+class Flight(_message.Message):
+    __slots__ = ("views", "length")
+    VIEWS_FIELD_NUMBER: _ClassVar[int]
+    LENGTH_FIELD_NUMBER: _ClassVar[int]
+    views: _containers.RepeatedScalarFieldContainer[int]
+    length: float
+    def __init__(self, views: _Optional[_Iterable[int]] = ..., length: _Optional[float] = ...) -> None: ...
 
 class VisibilityChunk(_message.Message):
     __slots__ = ("offset", "total_size", "data")
