@@ -120,7 +120,7 @@ def main(argv=None) -> int:
     except ClientError as exc:
         print(f"viewplan-client: {exc.code}: {exc.details}", file=sys.stderr)
         return 1
-    if args.json or args.command in ("plan", "result", "list"):
+    if args.json or args.command in ("plan", "result", "list", "export"):
         print(json.dumps(out))
     elif args.command == "health":
         print(out["status"])

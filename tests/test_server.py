@@ -307,3 +307,26 @@ def test_reflection_lists_the_service(server):
     reply = next(stub.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")])))
     names = {s.name for s in reply.list_services_response.service}
     assert {"viewplan.v1.ViewPlanner", "grpc.health.v1.Health"} <= names
+
+
+def test_the_service_plans_tours_and_flights(server, mesh_file, tmp_path):
+    with vcl.Client(server.address) as c:
+        mesh_id = c.upload_mesh(mesh_file)
+        job = c.create_job(mesh_id, method="greedy", tour_start=[0.0, 0.0, -5.0], max_flight_length=16.0, **SMALL)
+        assert c.wait(job)["state"] == "succeeded"
+        res = c.result(job)
+        with pytest.raises(vcl.ClientError) as err:
+            c.create_job(mesh_id, tour_start=[1.0, 2.0])
+        assert err.value.code == "INVALID_ARGUMENT" and "spec.tour_start" in err.value.details
+    assert sorted(res["order"]) == sorted(res["views"]) and len(res["flights"]) >= 2
+    assert all(f["length"] <= 16.0 + 1e-9 for f in res["flights"])
+    stub = pb_grpc.ViewPlannerStub(__import__("grpc").insecure_channel(server.address))
+    typed = next(iter(stub.GetResult(pb.GetResultRequest(job_id=job)))).result
+    assert list(typed.order) == res["order"] and typed.tour_length == pytest.approx(res["tour_length"])
+    assert [list(f.views) for f in typed.flights] == [f["views"] for f in res["flights"]]
+    out = tmp_path / "wp.csv"
+    r = subprocess.run([sys.executable, "-m", "viewplan_client.cli", "export", job, "--address", server.address,
+                        "--format", "csv", "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    rows = out.read_text().splitlines()
+    assert rows[0].startswith("seq,flight,kind,view") and sum(",view," in row for row in rows[1:]) == res["n_views"]
