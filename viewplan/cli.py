@@ -128,6 +128,12 @@ def cmd_visibility(args) -> int:
 
 def cmd_plan(args) -> int:
     result = run_spec(spec_from_args(args, mesh=args.input))
+    if args.picture:
+        from .report import pictures
+
+        vis = result.visibility
+        pictures.coverage_render(vis.mesh, vis.seen(), vis.cameras, result.plan.views, args.picture,
+                                 tour=result.tour.to_dict() if result.tour else None)
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
@@ -259,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_spec_options(p, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit", "prune", "start", "plots")
                      + AGENT_OPTIONS + TOUR_OPTIONS)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--picture", default=None, help="write the coverage picture (with the tour) to this PNG")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("train", help="train an RL agent")

@@ -29,12 +29,15 @@ def face_owner(mesh: Mesh, seen, views: list[int]) -> np.ndarray:
 
 
 def render_faces(mesh: Mesh, face_colors: np.ndarray, path, cameras: Cameras | None = None,
-                 views: list[int] | None = None, size=(800, 600), direction=None, caption: str = "") -> Path:
+                 views: list[int] | None = None, size=(800, 600), direction=None, caption: str = "",
+                 tour: dict | None = None) -> Path:
     """Render the mesh with per-face colours and headlight shading, framed on the object.
 
     Uses the exact face-ID renderer, so every pixel shows the colour of the face that is really
     visible there. Selected cameras are drawn in their palette colour: a dot with its view
     direction where it falls inside the picture, an arrow at the border pointing to it otherwise.
+    ``tour`` (the plan's ``legs`` and ``order``, :mod:`viewplan.tour`) widens the frame to the
+    whole flight and draws its legs, one colour per flight, with each view's place in the order.
     """
     from PIL import Image, ImageDraw
 
@@ -46,8 +49,10 @@ def render_faces(mesh: Mesh, face_colors: np.ndarray, path, cameras: Cameras | N
     d /= np.linalg.norm(d)
     w, h = size
     fov = np.radians(40)
-    eye = center + d * 1.1 * radius / np.sin(0.5 * fov * min(1.0, w / h))
-    view = make([eye], [center - eye], yfov=fov, znear=radius * 0.05, zfar=radius * 50, width=w, height=h)
+    legs = tour["legs"] if tour else []
+    reach = max([radius] + [float(np.linalg.norm(np.asarray(leg["path"]) - center, axis=1).max()) for leg in legs])
+    eye = center + d * 1.1 * reach / np.sin(0.5 * fov * min(1.0, w / h))
+    view = make([eye], [center - eye], yfov=fov, znear=radius * 0.05, zfar=reach * 50, width=w, height=h)
     with IdRenderer(mesh, w, h) as r:
         ids = r.render_ids(view, 0)
     shade = 0.35 + 0.65 * np.abs(mesh.face_normals @ -view.forward[0])
@@ -68,6 +73,8 @@ def render_faces(mesh: Mesh, face_colors: np.ndarray, path, cameras: Cameras | N
                 draw.ellipse([x0 - 5, y0 - 5, x0 + 5, y0 + 5], fill=c, outline=(0, 0, 0))
             else:
                 _border_arrow(draw, w, h, x0 - w / 2, y0 - h / 2, ahead[k], c)
+    if legs:
+        _draw_tour(draw, view, tour, cameras, views)
     if caption:
         draw.rectangle([0, 0, w, 18], fill=(255, 255, 255))
         draw.text((6, 3), caption, fill=(0, 0, 0))
@@ -75,6 +82,19 @@ def render_faces(mesh: Mesh, face_colors: np.ndarray, path, cameras: Cameras | N
     path.parent.mkdir(parents=True, exist_ok=True)
     img.save(path)
     return path
+
+
+def _draw_tour(draw, view: Cameras, tour: dict, cameras: Cameras | None, views) -> None:
+    flight_colors = [(20, 20, 20), (200, 40, 40), (30, 90, 200), (20, 140, 60), (160, 60, 170)]
+    for leg in tour["legs"]:
+        xy = _project(view, np.asarray(leg["path"]))
+        draw.line([tuple(p) for p in xy], fill=flight_colors[leg.get("flight", 0) % len(flight_colors)], width=2)
+    if cameras is not None:
+        for rank, v in enumerate(tour["order"], start=1):
+            (x, y), = _project(view, cameras.position[[v]])
+            draw.text((x + 7, y - 7), str(rank), fill=(0, 0, 0))
+    start = _project(view, np.asarray([tour["tour_start"]]))[0]
+    draw.rectangle([start[0] - 5, start[1] - 5, start[0] + 5, start[1] + 5], outline=(0, 0, 0), width=2)
 
 
 def _border_arrow(draw, w, h, dx, dy, ahead, color) -> None:
@@ -101,8 +121,12 @@ def coverage_render(mesh: Mesh, seen, cameras: Cameras, views: list[int], path, 
     the selected cameras drawn in the same colours."""
     owner = face_owner(mesh, seen, views)
     colors = np.where(owner[:, None] >= 0, palette(max(len(views), 1))[np.maximum(owner, 0)], UNCOVERED)
-    kw.setdefault("caption", f"{mesh.name}: {len(views)} views; faces coloured by the first view covering them, "
-                             "grey: not covered")
+    caption = f"{mesh.name}: {len(views)} views; faces coloured by the first view covering them, grey: not covered"
+    if kw.get("tour"):
+        t = kw["tour"]
+        flights = f", {len(t['flights'])} flights" if t.get("flights") else ""
+        caption += f"; tour {t['tour_length']:.3g} mesh units{flights} (square: start)"
+    kw.setdefault("caption", caption)
     return render_faces(mesh, colors, path, cameras, views, **kw)
 
 
