@@ -122,3 +122,76 @@ def test_union_rule_on_an_open_mesh_with_border_edges():
     for _ in range(20):
         x1, x2 = rng.random(m.n_faces) < 0.4, rng.random(m.n_faces) < 0.4
         assert np.array_equal(cov.union_boundary(m, x1, x2), cov.boundary_edges(m, x1 | x2))
+
+
+def book(pages: int = 11) -> vm.Mesh:
+    """``pages`` triangles sharing one spine edge (a non-manifold edge wider than the per-edge
+    masks, MASK_FACES), each page with a second triangle so borders and seams mix."""
+    verts = [[0, 0, 0], [0, 0, 1]]
+    faces = []
+    for k in range(pages):
+        a = 2 * np.pi * k / pages
+        verts += [[np.cos(a), np.sin(a), 0.5], [2 * np.cos(a), 2 * np.sin(a), 0.7]]
+        p, q = 2 + 2 * k, 3 + 2 * k
+        faces += [[0, 1, p], [1, q, p]]
+    return vm.from_arrays(verts, faces, name="book")
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_incremental_state_on_a_wide_non_manifold_edge(seed):
+    from viewplan._kernels import MASK_FACES
+
+    m = book()
+    assert m.edge_face_count.max() > MASK_FACES
+    rng = np.random.default_rng(seed)
+    seen = rng.random((7, m.n_faces)) < 0.35
+    inst = cov.Instance(m, sp.csr_matrix(seen))
+    state = inst.state()
+    for view in rng.permutation(7):
+        for v in range(7):
+            union = state.covered | seen[v]
+            assert state.length + state.delta_length[v] == pytest.approx(cov.boundary_length(m, union), abs=1e-9)
+            assert state.area + state.gain[v] == pytest.approx(cov.area(m, union), abs=1e-9)
+        state.add(view)
+        assert state.length == pytest.approx(cov.boundary_length(m, state.covered), abs=1e-9)
+
+
+def test_a_copied_state_goes_on_like_the_original():
+    inst, _ = random_instance(3)
+    a = inst.state()
+    a.add(0)
+    b = a.copy()
+    a.add(1)
+    b.add(1)
+    for name in ("covered", "edge_counts", "gain", "overlap", "fresh", "delta_length"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    b.add(2)
+    assert not np.array_equal(a.covered, b.covered)  # independent arrays
+
+
+def test_nbv_ties_do_not_depend_on_the_order_views_were_added():
+    """Two boxes have many exact ties (equal-area faces); rounding residue of the incremental sums
+    differs by the order views are added, the choice must not (docs/planning.md: lowest index)."""
+    import itertools
+
+    from viewplan import cameras as vc
+    from viewplan import visibility as vv
+    from viewplan.planners import greedy
+
+    mesh = vm.builtin("two-boxes")
+    vis = vv.compute(mesh, vc.generate("surface:40", mesh, 160, 120), vv.Settings(mode="pixels"), jobs=1)
+    inst = cov.Instance(mesh, vis.seen())
+    plan = greedy.run(inst, 1.0, lambda k: 0.0)[0].chosen
+    tied = 0
+    for k in (2, 3, len(plan) - 2, len(plan) - 1):
+        chosen = plan[:k]
+        picks = set()
+        for order in itertools.permutations(chosen) if k <= 4 else [chosen, chosen[::-1], chosen[1:] + chosen[:1]]:
+            state = inst.state()
+            for v in order:
+                state.add(v)
+            picks.add(tuple(greedy.nbv(state, lam)[0] for lam in (0.0, 1.0)))
+            scores = state.union_scores(0.0)
+            tied += int(np.sum(np.isclose(scores, scores[state.eligible()[0]].max(), rtol=1e-12)) > 1)
+        assert len(picks) == 1, (k, picks)
+    assert tied > 0  # the instance really has ties

@@ -105,7 +105,10 @@ def test_incidence_and_resolution_limits():
 
 
 def test_pixel_rule_reproduces_the_previous_version():
-    """Matrices and plans equal those of commit 57ba680 (tests/fixtures/make_plans_v0.py)."""
+    """Matrices equal those of commit 57ba680 (tests/fixtures/make_plans_v0.py). Plans equal
+    ``views_ties_lowest``, recorded when exact ties started to break to the lowest index
+    (docs/planning.md); 57ba680 broke them by rounding residue, so its ``views`` differ on these
+    symmetric meshes (two-boxes, step 3 of greedy: views 22 and 30 both add area 18.25)."""
     for case in json.loads(FIXTURE.read_text()):
         mesh = vm.builtin(case["mesh"])
         vis = vv.compute(mesh, vc.generate(case["cameras"], mesh, case["width"], case["height"]),
@@ -113,7 +116,7 @@ def test_pixel_rule_reproduces_the_previous_version():
         assert (vis.pixels.nnz, int(vis.pixels.sum())) == (case["nnz"], case["pixel_sum"]), case
         options = {"episodes": 30, "seed": 0} if case["method"] in methods.AGENTS else {}
         p = methods.plan(Instance(mesh, vis.seen()), case["method"], case["rcc"], time_limit=30, **options)
-        assert p.views == case["views"], case
+        assert p.views == case["views_ties_lowest"], case
 
 
 def test_two_processes_give_the_same_matrix():

@@ -16,52 +16,121 @@ def _boundary(c, n):
     return 1.0 if c > 0 and (c < n or n == 1) else 0.0
 
 
+#: Edges with at most this many faces keep, per candidate, a bit mask of the faces it sees.
+MASK_FACES = 8
+_POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.int64)
+
+
 @njit(cache=True)
-def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, edge_counts,
-                seen_indptr, seen_rows, k, k_positions, ve_indptr, ve_rows,
+def edge_view_masks(face_edges, ef_indptr, ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows):
+    """(nnz(ve),) uint8: for each (candidate, edge) pair, bit i set when the candidate sees the
+    edge's i-th face (edges with more than :data:`MASK_FACES` faces are left 0 and counted by
+    walking the view lists instead)."""
+    masks = np.zeros(len(ve_rows), dtype=np.uint8)
+    for f in range(len(seen_indptr) - 1):
+        for j in range(3):
+            e = face_edges[f, j]
+            if e < 0 or ef_indptr[e + 1] - ef_indptr[e] > MASK_FACES:
+                continue
+            slot = 0
+            while ef_faces[ef_indptr[e] + slot] != f:
+                slot += 1
+            for p in range(seen_indptr[f], seen_indptr[f + 1]):
+                pos = ve_indptr[e] + np.searchsorted(ve_rows[ve_indptr[e]:ve_indptr[e + 1]], seen_rows[p])
+                masks[pos] |= np.uint8(1 << slot)
+    return masks
+
+
+@njit(cache=True, inline="always")
+def _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths, ef_indptr, ef_faces,
+                 seen_indptr, seen_rows, ve_indptr, ve_rows, masks, popcount, delta_length, ptr, before, after):
+    """Move edge e's boundary contributions from before to after covering the new faces;
+    returns the change of the cover's own boundary length.
+
+    A candidate v's union X ∪ F_v covers ``c + k`` faces of e, k being the uncovered faces of e
+    that v sees: the bits of v's mask over e's uncovered faces or, on edges with many faces, a
+    walk of e's candidate list beside each face's (sorted) view list.
+    """
+    n, length = edge_face_count[e], edge_lengths[e]
+    lo, hi = ef_indptr[e], ef_indptr[e + 1]
+    open_before, open_after, c0 = 0, 0, edge_counts[e]
+    c1 = c0
+    for i in range(lo, hi):
+        f = ef_faces[i]
+        bit = 1 << (i - lo) if i - lo < MASK_FACES else 0
+        if is_new[f]:
+            open_before |= bit
+            c1 += 1
+        elif not covered[f]:
+            open_before |= bit
+            open_after |= bit
+    edge_counts[e] = c1
+    b0, b1 = _boundary(c0, n), _boundary(c1, n)
+    # the candidate's contribution for each k, before and after: few values, no branches below
+    for k in range(hi - lo + 1):
+        before[k] = length * (_boundary(c0 + k, n) - b0)
+        after[k] = length * (_boundary(c1 + k, n) - b1)
+    if hi - lo <= MASK_FACES:
+        for p in range(ve_indptr[e], ve_indptr[e + 1]):
+            m = masks[p]
+            delta_length[ve_rows[p]] += after[popcount[m & open_after]] - before[popcount[m & open_before]]
+    else:
+        for i in range(lo, hi):
+            ptr[i - lo] = seen_indptr[ef_faces[i]]
+        for p in range(ve_indptr[e], ve_indptr[e + 1]):
+            v = ve_rows[p]
+            kb, ka = 0, 0
+            for i in range(lo, hi):
+                f = ef_faces[i]
+                q = ptr[i - lo]
+                if q < seen_indptr[f + 1] and seen_rows[q] == v:
+                    ptr[i - lo] = q + 1
+                    if not covered[f]:
+                        kb += 1
+                        if not is_new[f]:
+                            ka += 1
+            delta_length[v] += after[ka] - before[kb]
+    return length * (b1 - b0)
+
+
+@njit(cache=True)
+def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, edge_counts, covered, is_new,
+                ef_indptr, ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks,
                 gain, overlap, fresh, delta_length, edge_mark):
     """Mark faces ``new`` covered and update every per-candidate quantity; returns ΔL of the cover.
 
-    ``seen_indptr/seen_rows`` is the views x faces matrix in CSC, ``k`` the uncovered faces per
-    (view, edge) in CSC over edges (``ve_indptr/ve_rows``), ``k_positions[p, j]`` where the j-th
-    edge of the face of seen nonzero ``p`` sits in ``k``; ``edge_mark`` is all-zero scratch (E,).
+    ``seen_indptr/seen_rows`` is the views x faces matrix in CSC (view lists per face, sorted),
+    ``ve_indptr/ve_rows`` the candidates seeing some face of each edge (sorted), ``ef_*`` the
+    faces of each edge, ``masks`` from :func:`edge_view_masks`; ``is_new`` (F,) and ``edge_mark``
+    (E,) are all-zero scratch.
     """
     touched = np.empty(3 * len(new), dtype=np.int64)
     n_touched = 0
+    widest = 1
     for f in new:
+        is_new[f] = 1
         for j in range(3):
             e = face_edges[f, j]
             if edge_mark[e] == 0:
                 edge_mark[e] = 1
                 touched[n_touched] = e
                 n_touched += 1
-    # remove the old boundary contributions of touched edges, for the cover and each candidate
+                widest = max(widest, ef_indptr[e + 1] - ef_indptr[e])
+    ptr = np.empty(widest, dtype=np.int64)
+    before, after = np.empty(widest + 1), np.empty(widest + 1)
     d_cover = 0.0
     for t in range(n_touched):
         e = touched[t]
-        c, n, length = edge_counts[e], edge_face_count[e], edge_lengths[e]
-        base = _boundary(c, n)
-        d_cover -= length * base
-        for p in range(ve_indptr[e], ve_indptr[e + 1]):
-            delta_length[ve_rows[p]] -= length * (_boundary(c + k[p], n) - base)
-    # cover the faces: counts per edge, gains and overlaps per candidate, uncovered counts k
-    for f in new:
-        for j in range(3):
-            edge_counts[face_edges[f, j]] += 1
+        d_cover += _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths, ef_indptr,
+                                ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, _POPCOUNT,
+                                delta_length, ptr, before, after)
+        edge_mark[e] = 0
+    for f in new:  # gains and overlaps per candidate
+        covered[f] = True
+        is_new[f] = 0
         for p in range(seen_indptr[f], seen_indptr[f + 1]):
             v = seen_rows[p]
             gain[v] -= face_areas[f]
             overlap[v] += 1
             fresh[v] -= 1
-            for j in range(3):
-                k[k_positions[p, j]] -= 1
-    # add the new contributions back
-    for t in range(n_touched):
-        e = touched[t]
-        c, n, length = edge_counts[e], edge_face_count[e], edge_lengths[e]
-        base = _boundary(c, n)
-        d_cover += length * base
-        for p in range(ve_indptr[e], ve_indptr[e + 1]):
-            delta_length[ve_rows[p]] += length * (_boundary(c + k[p], n) - base)
-        edge_mark[e] = 0
     return d_cover

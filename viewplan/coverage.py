@@ -15,8 +15,13 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ._kernels import cover_faces
-from .mesh import Mesh
+from ._kernels import cover_faces, edge_view_masks
+from .mesh import Mesh, frozen
+
+#: Relative tolerances: a boundary length (of the mesh's total edge length) that is 0, and NBV
+#: scores (of the best) that tie; ties break to the lowest index whatever the order views were added.
+LENGTH_RTOL = 1e-9
+SCORE_RTOL = 1e-9
 
 
 def on_boundary(covered_count: np.ndarray, face_count: np.ndarray) -> np.ndarray:
@@ -99,6 +104,12 @@ class Instance:
         return np.asarray(self.seen.sum(axis=0)).ravel() > 0
 
     @cached_property
+    def length_tolerance(self) -> float:
+        """Boundary lengths below this are 0: far above the residue of summing edge lengths
+        in any order, far below any one edge of a sane mesh."""
+        return LENGTH_RTOL * float(self.mesh.edge_lengths.sum())
+
+    @cached_property
     def coverable_area(self) -> float:
         return area(self.mesh, self.coverable)
 
@@ -122,15 +133,25 @@ class Instance:
         return k
 
     @cached_property
-    def view_edge_positions(self) -> np.ndarray:
-        """(nnz(seen), 3) int64: for each nonzero of ``seen_csc`` (by face), where its 3 edges sit in
-        ``view_edges.data``."""
-        k, m, v = self.view_edges, self.seen_csc, self.n_views
-        cols = np.repeat(np.arange(k.shape[1], dtype=np.int64), np.diff(k.indptr))
-        keys = cols * v + k.indices
-        faces = np.repeat(np.arange(m.shape[1], dtype=np.int64), np.diff(m.indptr))
-        want = self.mesh.face_edges[faces] * v + m.indices[:, None].astype(np.int64)
-        return np.searchsorted(keys, want)
+    def edge_faces(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR (E + 1,), (nnz,) int64: the non-degenerate faces of each edge, ascending."""
+        mesh = self.mesh
+        good = np.flatnonzero(~mesh.degenerate)
+        edges = mesh.face_edges[good].ravel()
+        faces = np.repeat(good, 3)
+        order = np.lexsort((faces, edges))
+        indptr = np.zeros(len(mesh.edges) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(edges, minlength=len(mesh.edges)), out=indptr[1:])
+        return frozen(indptr), frozen(faces[order].astype(np.int64))
+
+    @cached_property
+    def edge_view_masks(self) -> np.ndarray:
+        """(nnz(view_edges),) uint8: which of its edge's faces each (candidate, edge) pair sees."""
+        ef_indptr, ef_faces = self.edge_faces
+        m, k = self.seen_csc, self.view_edges
+        return frozen(edge_view_masks(self.mesh.face_edges, ef_indptr, ef_faces, m.indptr.astype(np.int64),
+                                      m.indices.astype(np.int64), k.indptr.astype(np.int64),
+                                      k.indices.astype(np.int64)))
 
     @cached_property
     def initial(self) -> dict:
@@ -140,7 +161,6 @@ class Instance:
         counts = k.data.astype(np.int32)
         contrib = mesh.edge_lengths[cols] * on_boundary(counts, mesh.edge_face_count[cols])
         return {
-            "k": counts,
             "delta_length": np.bincount(k.indices, contrib, minlength=self.n_views),
             "gain": np.asarray(self.seen @ mesh.face_areas).ravel(),
             "fresh": np.diff(self.seen.indptr).astype(np.int64),
@@ -162,15 +182,31 @@ class CoverState:
         self.instance = instance
         mesh = instance.mesh
         self.covered = np.zeros(mesh.n_faces, dtype=bool)
-        self.edge_counts = np.zeros(len(mesh.edges), dtype=np.int64)
+        self.edge_counts = np.zeros(len(mesh.edges), dtype=np.int32)
         self.area = 0.0
         self.length = 0.0
         self.chosen: list[int] = []
         self.overlap = np.zeros(instance.n_views, dtype=np.int64)
         start = instance.initial
         self.gain, self.fresh = start["gain"].copy(), start["fresh"].copy()
-        self.delta_length, self._k = start["delta_length"].copy(), start["k"].copy()
+        self.delta_length = start["delta_length"].copy()
         self._edge_mark = np.zeros(len(mesh.edges), dtype=np.int8)
+        self._face_mark = np.zeros(mesh.n_faces, dtype=np.int8)
+
+    def copy(self) -> CoverState:
+        """An independent copy (about F + 4E + 32V bytes: a snapshot to come back to)."""
+        out = object.__new__(CoverState)
+        out.instance, out.area, out.length, out.chosen = self.instance, self.area, self.length, list(self.chosen)
+        for name in self._ARRAYS:
+            setattr(out, name, getattr(self, name).copy())
+        out._edge_mark, out._face_mark = self._edge_mark, self._face_mark  # all-zero scratch between calls
+        return out
+
+    _ARRAYS = ("covered", "edge_counts", "overlap", "gain", "fresh", "delta_length")
+
+    @property
+    def nbytes(self) -> int:
+        return sum(getattr(self, name).nbytes for name in self._ARRAYS)
 
     @property
     def coverage(self) -> float:
@@ -192,8 +228,10 @@ class CoverState:
         return adds, True
 
     def union_scores(self, lam: float) -> np.ndarray:
-        """(V,) f_λ(X ∪ F_v) for every candidate."""
-        return score(self.area + self.gain, self.length + self.delta_length, lam)
+        """(V,) f_λ(X ∪ F_v) for every candidate; a union boundary shorter than
+        :attr:`Instance.length_tolerance` (rounding residue of the incremental sums) is 0."""
+        lengths = self.length + self.delta_length
+        return score(self.area + self.gain, np.where(lengths < self.instance.length_tolerance, 0.0, lengths), lam)
 
     def add(self, view: int) -> np.ndarray:
         """Cover the faces of ``view``; returns the (k,) newly covered face indices."""
@@ -204,13 +242,12 @@ class CoverState:
         self.chosen.append(int(view))
         if len(new) == 0:
             return new
-        self.covered[new] = True
         self.area += float(mesh.face_areas[new].sum())
-
         mc, ve = inst.seen_csc, inst.view_edges
+        ef_indptr, ef_faces = inst.edge_faces
         self.length += cover_faces(new, mesh.face_areas, mesh.face_edges, mesh.edge_lengths, mesh.edge_face_count,
-                                   self.edge_counts, mc.indptr, mc.indices, self._k, inst.view_edge_positions,
-                                   ve.indptr, ve.indices, self.gain, self.overlap, self.fresh, self.delta_length,
-                                   self._edge_mark)
+                                   self.edge_counts, self.covered, self._face_mark, ef_indptr, ef_faces,
+                                   mc.indptr, mc.indices, ve.indptr, ve.indices, inst.edge_view_masks,
+                                   self.gain, self.overlap, self.fresh, self.delta_length, self._edge_mark)
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
         return new

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..coverage import CoverState, Instance
+from ..coverage import SCORE_RTOL, CoverState, Instance
 from .record import meets
 
 
@@ -23,7 +23,15 @@ def nbv(state: CoverState, lam: float, overlap_rule: bool = True) -> tuple[int, 
     if not mask.any():
         return -1, False
     scores = np.where(mask, state.union_scores(lam), -np.inf)
-    return int(np.argmax(scores)), fallback
+    return first_best(scores), fallback
+
+
+def first_best(scores: np.ndarray) -> int:
+    """The lowest index whose score is within :data:`SCORE_RTOL` of the best (all +inf tie)."""
+    best = scores.max()
+    if np.isinf(best):
+        return int(np.argmax(scores == best))
+    return int(np.argmax(scores >= best - SCORE_RTOL * abs(best)))
 
 
 def run(instance: Instance, rcc: float, next_lambda: Callable[[int], float], overlap_rule: bool = True,
