@@ -170,19 +170,21 @@ def test_a_copied_state_goes_on_like_the_original():
 
 
 def test_nbv_ties_do_not_depend_on_the_order_views_were_added():
-    """Two boxes have many exact ties (equal-area faces); rounding residue of the incremental sums
-    differs by the order views are added, the choice must not (docs/planning.md: lowest index)."""
+    """Two boxes have many exact ties (equal-area faces); scaled by 0.3 their areas and lengths are
+    not dyadic, so the rounding residue of the incremental sums differs by the order views are
+    added. The choice must not (docs/planning.md: lowest index)."""
     import itertools
 
     from viewplan import cameras as vc
     from viewplan import visibility as vv
     from viewplan.planners import greedy
 
-    mesh = vm.builtin("two-boxes")
+    boxes = vm.builtin("two-boxes")
+    mesh = vm.from_arrays(boxes.vertices * 0.3 + 0.1, boxes.faces, name="two-boxes-scaled")
     vis = vv.compute(mesh, vc.generate("surface:40", mesh, 160, 120), vv.Settings(mode="pixels"), jobs=1)
     inst = cov.Instance(mesh, vis.seen())
     plan = greedy.run(inst, 1.0, lambda k: 0.0)[0].chosen
-    tied = 0
+    tied = complete = 0
     for k in (2, 3, len(plan) - 2, len(plan) - 1):
         chosen = plan[:k]
         picks = set()
@@ -191,7 +193,40 @@ def test_nbv_ties_do_not_depend_on_the_order_views_were_added():
             for v in order:
                 state.add(v)
             picks.add(tuple(greedy.nbv(state, lam)[0] for lam in (0.0, 1.0)))
+            # candidates that complete the closed surface have L = 0 exactly: f_1 = +inf for all of them
+            mask = state.eligible()[0]
+            done = np.flatnonzero(mask & (state.area + state.gain >= inst.coverable_area * (1 - 1e-12)))
+            if len(done) > 1:
+                complete += 1
+                assert greedy.nbv(state, 1.0)[0] == done[0]
             scores = state.union_scores(0.0)
             tied += int(np.sum(np.isclose(scores, scores[state.eligible()[0]].max(), rtol=1e-12)) > 1)
         assert len(picks) == 1, (k, picks)
-    assert tied > 0  # the instance really has ties
+    assert tied > 0 and complete > 0  # the instance really has ties
+
+
+def test_views_that_close_the_surface_tie_whatever_the_residue():
+    """Both last candidates complete a closed sphere (L = 0 for each); the boundary length left
+    after adding four views in some order is rounding residue, not boundary (lowest index wins)."""
+    import itertools
+
+    from viewplan.planners import greedy
+
+    t = trimesh.creation.icosphere(subdivisions=2)
+    m = vm.from_arrays(t.vertices * 0.77, t.faces)
+    c = m.face_centers / 0.77
+    rng = np.random.default_rng(0)
+    cap = c[:, 2] > 0.8
+    rows = []
+    for _ in range(4):
+        d = rng.normal(size=3)
+        d[2] = -abs(d[2])
+        rows.append((c @ (d / np.linalg.norm(d)) > -0.6) & ~cap)
+    rows[0] |= ~cap & ~np.any(rows, axis=0)
+    rows += [cap | (c[:, 2] > 0.5), cap | (c[:, 2] > 0.6)]  # views 4 and 5 both finish the cover
+    inst = cov.Instance(m, sp.csr_matrix(np.array(rows)))
+    for order in itertools.permutations(range(4)):
+        state = inst.state()
+        for v in order:
+            state.add(v)
+        assert greedy.nbv(state, 1.0)[0] == 4, order
