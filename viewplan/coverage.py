@@ -182,7 +182,9 @@ class CoverState:
         self.instance = instance
         mesh = instance.mesh
         self.covered = np.zeros(mesh.n_faces, dtype=bool)
-        self.edge_counts = np.zeros(len(mesh.edges), dtype=np.int32)
+        # covered faces per edge; uint8 keeps snapshots small (an edge of > 255 faces needs int32)
+        wide = len(mesh.edges) and mesh.edge_face_count.max() > 255
+        self.edge_counts = np.zeros(len(mesh.edges), dtype=np.int32 if wide else np.uint8)
         self.area = 0.0
         self.length = 0.0
         self.chosen: list[int] = []
@@ -194,7 +196,7 @@ class CoverState:
         self._face_mark = np.zeros(mesh.n_faces, dtype=np.int8)
 
     def copy(self) -> CoverState:
-        """An independent copy (about F + 4E + 32V bytes: a snapshot to come back to)."""
+        """An independent copy (about F + E + 32V bytes: a snapshot to come back to)."""
         out = object.__new__(CoverState)
         out.instance, out.area, out.length, out.chosen = self.instance, self.area, self.length, list(self.chosen)
         for name in self._ARRAYS:

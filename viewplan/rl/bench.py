@@ -62,26 +62,35 @@ class DenseMLP(MLP):
         return float(self.theta[-1] + self.w @ sigma)
 
 
+def _timed(agent, episodes: int) -> np.ndarray:
+    """(episodes,) milliseconds of each training episode."""
+    stamps = [time.perf_counter()]
+    agent.train(episodes, lambda _: stamps.append(time.perf_counter()))
+    return 1000 * np.diff(stamps)
+
+
 def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
-    print(f"{instance.mesh.name}: {instance.n_views} candidates, {episodes} episodes per agent, RCC {rcc}")
+    """Per agent: cold episodes (empty NBV cache: the first 10), steady episodes (200 to the end,
+    as training runs), and the dense reference network on the same warmed environment."""
+    print(f"{instance.mesh.name}: {instance.mesh.n_faces} faces, {instance.n_views} candidates, {episodes} episodes "
+          f"per agent, RCC {rcc}")
+    t = time.perf_counter()
+    instance.edge_view_masks  # noqa: B018 -- once per instance
+    print(f"setup (edge incidence and masks, once per instance): {time.perf_counter() - t:.2f} s")
+    steady_from = min(200, episodes // 2)
     for method in ("sarsa", "watkins-q", "td"):
         agent = make_agent(instance, method, rcc, Config(episodes=episodes))
-        t = time.perf_counter()
-        agent.train(episodes)
-        fast = 1000 * (time.perf_counter() - t) / episodes
+        ms = _timed(agent, episodes)
         # the reference reuses the warmed environment so that only the network differs
         ref = make_agent(instance, method, rcc, Config(episodes=episodes))
         ref.env = agent.env
         ref.net = DenseMLP(agent.net.n_inputs, agent.net.hidden, 0)
-        t = time.perf_counter()
-        ref.train(episodes)
-        dense = 1000 * (time.perf_counter() - t) / episodes
-        t = time.perf_counter()
+        dense = _timed(ref, episodes)
         again = make_agent(instance, method, rcc, Config(episodes=episodes))
         again.env = agent.env
-        again.train(episodes)
-        warm = 1000 * (time.perf_counter() - t) / episodes
-        print(f"{method:10s} sparse {fast:7.3f} ms/ep (cold NBV cache), {warm:7.3f} ms/ep (warm); dense reference "
-              f"{dense:7.3f} ms/ep (warm): {dense / warm:5.1f}x; NBV cache hit rate {agent.env.hit_rate:.3f}; "
-              f"best {len(agent.best_views)} views")
+        warm = _timed(again, episodes)
+        print(f"{method:10s} cold {ms[:10].mean():8.2f} ms/ep (first 10), steady {ms[steady_from:].mean():7.3f} ms/ep "
+              f"(episodes {steady_from}-{episodes}); warm cache {warm.mean():7.3f} ms/ep, dense reference "
+              f"{dense.mean():7.3f} ms/ep: {dense.mean() / warm.mean():5.1f}x; NBV cache hit rate "
+              f"{agent.env.hit_rate:.3f}; best {len(agent.best_views)} views")
     return 0

@@ -1,19 +1,27 @@
 """The MDP of section 4.1: state = set of chosen views, action = λ ∈ Λ, transition = NBV(λ),
 reward -1 per transition, no discount, terminal once the RCC is met.
 
-Transitions are deterministic, so NBV results are memoised by state; the live cover state
-is rebuilt by replaying views only on a cache miss.
+Transitions are deterministic, so NBV results are memoised by state, and so is whether the
+successor is terminal (its coverage is known when the transition is computed: A(s) + gain of the
+view). The live cover state is needed only on a cache miss; it is then restored from the
+nearest snapshot up the state's first-visit path and advanced by the few views since, so an
+episode costs what changed, not the size of the mesh.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 
-from ..coverage import Instance
+from ..coverage import CoverState, Instance
 from ..planners import greedy
 from ..planners.record import meets
 
 State = tuple  # sorted tuple of chosen view indices
+
+#: Memory for cover-state snapshots, least recently used dropped first.
+SNAPSHOT_BYTES = 1024 * 2**20
 
 
 class ViewPlanningEnv:
@@ -25,25 +33,33 @@ class ViewPlanningEnv:
     rcc : float
     lambdas : sequence of float
         Λ, the admissible actions (paper: {0, 1}).
+    snapshot_bytes : int
+        Memory for cover-state snapshots.
     """
 
-    def __init__(self, instance: Instance, rcc: float, lambdas=(0.0, 1.0)):
+    def __init__(self, instance: Instance, rcc: float, lambdas=(0.0, 1.0), snapshot_bytes: int = SNAPSHOT_BYTES):
         self.instance, self.rcc, self.lambdas = instance, rcc, tuple(float(x) for x in lambdas)
         self.n_views = instance.n_views
         self.starts = np.flatnonzero(np.diff(instance.seen.indptr) > 0)
         self._next: dict[State, list] = {}  # state -> next view per action (None until computed)
         self._terminal: dict[State, bool] = {}
+        self._parent: dict[State, tuple[State, int]] = {}  # how a state was first reached
+        self._snapshots: OrderedDict[State, CoverState] = OrderedDict()
+        self._snapshot_bytes, self._budget = 0, snapshot_bytes
         self._live = instance.state()
-        self._live_set: set[int] = set()
         self._live_key: State = ()
-        self.hits = self.misses = 0
+        self.hits = self.misses = self.replayed = 0
 
     def terminal(self, s: State) -> bool:
         done = self._terminal.get(s)
         if done is None:
             self._goto(s)
-            done = self._terminal[s] = meets(self._live.coverage, self.rcc) or not (self._live.fresh > 0).any()
+            done = self._terminal[s] = self._done(self._live.area)
         return done
+
+    def _done(self, area: float) -> bool:
+        u = self.instance.coverable_area
+        return meets(area / u if u > 0 else 1.0, self.rcc)
 
     def view(self, s: State, action: int) -> int:
         """The view NBV(Λ[action]) adds to ``s`` (memoised)."""
@@ -52,7 +68,12 @@ class ViewPlanningEnv:
         if view is None:
             self.misses += 1
             self._goto(s)
-            view = nxt[action] = greedy.nbv(self._live, self.lambdas[action])[0]
+            live = self._live
+            view = nxt[action] = greedy.nbv(live, self.lambdas[action])[0]
+            succ = tuple(sorted(s + (view,)))
+            if succ not in self._terminal:
+                self._terminal[succ] = self._done(live.area + live.gain[view])
+            self._parent.setdefault(succ, (s, view))
         else:
             self.hits += 1
         return view
@@ -63,16 +84,36 @@ class ViewPlanningEnv:
         return tuple(sorted(s + (view,))), view
 
     def _goto(self, s: State) -> None:
-        """Bring the live cover state to ``s``: add the missing views, or replay from empty."""
+        """Bring the live cover state to ``s``: from the nearest snapshot (or the live state, or the
+        empty state) on the path that first reached ``s``, adding the views since."""
         if self._live_key == s:
             return
-        if not self._live_set.issubset(s):
-            self._live, self._live_set = self.instance.state(), set()
-        for v in s:
-            if v not in self._live_set:
-                self._live.add(v)
-                self._live_set.add(v)
+        path, t = [], s
+        while t != self._live_key and t not in self._snapshots and t in self._parent:
+            t, v = self._parent[t]
+            path.append(v)
+        if t == self._live_key:
+            pass
+        elif t in self._snapshots:
+            self._live = self._snapshots[t].copy()
+            self._snapshots.move_to_end(t)
+        else:  # a state no transition led to (a start, or given from outside): replay it
+            self._live, path = self.instance.state(), list(t)[::-1] + path
+        for v in reversed(path):
+            self._live.add(v)
+        self.replayed += len(path)
         self._live_key = s
+        self._snapshot(s)
+
+    def _snapshot(self, s: State) -> None:
+        if s in self._snapshots:
+            return
+        copy = self._live.copy()
+        self._snapshots[s] = copy
+        self._snapshot_bytes += copy.nbytes
+        while self._snapshot_bytes > self._budget and len(self._snapshots) > 1:
+            _, old = self._snapshots.popitem(last=False)
+            self._snapshot_bytes -= old.nbytes
 
     @property
     def hit_rate(self) -> float:
