@@ -143,7 +143,8 @@ class Client:
                    time_limit: float | None = None, prune: bool = False, visibility_only: bool = False,
                    visibility: str | None = None, max_range: float | None = None,
                    max_incidence_deg: float | None = None, min_resolution: float | None = None,
-                   start: str | None = None, tour: bool = False, tour_start=None, tour_closed: bool | None = None,
+                   start: str | None = None, protocol: str | None = None, tour: bool = False, tour_start=None,
+                   tour_closed: bool | None = None,
                    tour_margin: float | None = None, max_flight_length: float | None = None) -> str:
         """Queue a job. ``None`` leaves a field unset: the server's default applies (documented in
         the proto). ``cameras`` is a generator spec (``sphere:N``), a list of dicts (``position``,
@@ -163,7 +164,8 @@ class Client:
                                       ("min_pixels", min_pixels), ("time_limit", time_limit),
                                       ("max_range", max_range), ("max_incidence_deg", max_incidence_deg),
                                       ("min_resolution", min_resolution), ("method", method),
-                                      ("visibility", visibility), ("start", start), ("tour_closed", tour_closed),
+                                      ("visibility", visibility), ("start", start), ("protocol", protocol),
+                                      ("tour_closed", tour_closed),
                                       ("tour_margin", tour_margin), ("max_flight_length", max_flight_length))
                     if v is not None}
         spec = pb.JobSpec(mesh_id=mesh_id, cameras=camera_spec, intrinsics=intr, prune=prune,

@@ -23,8 +23,8 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
                "--min-pixels": ("min_pixels", int), "--visibility": ("visibility", str),
                "--max-range": ("max_range", float), "--max-incidence": ("max_incidence_deg", float),
                "--min-resolution": ("min_resolution", float), "--start": ("start", str),
-               "--tour-start": ("tour_start", point), "--tour-margin": ("tour_margin", float),
-               "--max-flight-length": ("max_flight_length", float)}
+               "--protocol": ("protocol", str), "--tour-start": ("tour_start", point),
+               "--tour-margin": ("tour_margin", float), "--max-flight-length": ("max_flight_length", float)}
 
 
 def camera_option(value: str | None):

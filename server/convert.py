@@ -20,7 +20,7 @@ PROTO_PATHS = {"width": "spec.intrinsics.width", "height": "spec.intrinsics.heig
 _OPTIONAL = ("rcc", "seed", "episodes", "min_pixels", "time_limit", "max_range", "max_incidence_deg",
              "min_resolution", "tour_closed", "tour_margin", "max_flight_length")
 #: String fields whose empty value means the default.
-_STRINGS = ("method", "visibility", "start")
+_STRINGS = ("method", "visibility", "start", "protocol")
 
 
 def proto_path(field: str) -> str:

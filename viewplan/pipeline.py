@@ -131,7 +131,7 @@ def agent_options(spec: JobSpec, emit: Progress, keep: dict, total: int) -> dict
                   "current_views": agent.history[-1], "best_views": len(agent.best_views or ())})
 
     return {"episodes": spec.episodes, "seed": spec.seed, "model": spec.model, "start": spec.start,
-            "callback": callback}
+            "protocol": spec.protocol, "callback": callback}
 
 
 def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,

@@ -18,6 +18,7 @@ from .errors import InvalidInputError
 #: An upper bound on training episodes a job may ask for (the paper trains 100K).
 MAX_EPISODES = 10_000_000
 STARTS = ("rollout", "value")
+PROTOCOLS = ("product", "paper")
 
 
 def _opt(default, help: str, unit: str = "", flag: str | None = None):
@@ -59,6 +60,10 @@ class JobSpec:
     episodes: int | None = _opt(None, "training episodes of the agents (unset: 100000)")
     seed: int = _opt(0, "random seed of the agents")
     start: str = _opt("rollout", "agents' start view: best rollout over all starts, or the paper's highest value")
+    #: ``product``: the best of the policy (rolled out from every start), the best training episode
+    #: and greedy, never worse than greedy; ``paper``: the trained policy alone from the start of
+    #: highest estimated value (section 4.2), ``start`` ignored.
+    protocol: str = _opt("product", "agents' plan: product (never worse than greedy) or paper (policy alone)")
     model: str | None = _opt(None, "load an agent model (.npz)")
     prune: bool = _opt(False, "drop views whose removal keeps the RCC")
     #: Order the selected views into a short tour (docs/flights.md); implied by ``tour_start`` and
@@ -109,6 +114,8 @@ class JobSpec:
             raise InvalidInputError(f"must be a non-negative integer, got {self.seed!r}", "seed")
         if self.start not in STARTS:
             raise InvalidInputError(f"must be one of {', '.join(STARTS)}, got {self.start!r}", "start")
+        if self.protocol not in PROTOCOLS:
+            raise InvalidInputError(f"must be one of {', '.join(PROTOCOLS)}, got {self.protocol!r}", "protocol")
 
         if self.tour_start is not None:
             try:

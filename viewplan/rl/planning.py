@@ -1,7 +1,9 @@
 """Training an agent, planning with its policy (section 4.2), model files.
 
-The returned plan is the best of three, so it is never worse than greedy: the learned
-policy's plan, the best complete episode seen in training, and the purely greedy plan.
+Under the product protocol the returned plan is the best of three, so it is never worse than
+greedy: the learned policy's plan, the best complete episode seen in training, and the purely
+greedy plan. Under the paper's protocol it is the policy's plan from the start of highest
+estimated value, nothing else.
 """
 
 from __future__ import annotations
@@ -117,24 +119,27 @@ def train(instance: Instance, method: str, rcc: float, episodes: int | None = No
 
 def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int | None = None,
                     seed: int | None = None, model=None, progress: bool = False,
-                    start: str = "rollout", callback=None, config: Config | None = None) -> Plan:
-    """Train, then return the best of the policy's plan, the best training episode and greedy;
-    ``params['policy_plan']`` keeps the policy's own views (for the learning plots)."""
+                    start: str = "rollout", callback=None, config: Config | None = None,
+                    protocol: str = "product") -> Plan:
+    """Train, then return the best of the policy's plan, the best training episode and greedy
+    (``protocol='product'``), or the policy's plan from the start of highest value alone
+    (``'paper'``); ``params['policy_plan']`` keeps the policy's own views (for the learning plots)."""
     rcc = check_rcc(rcc)
     t0 = time.perf_counter()
     agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config)
-    candidates = []
-    pviews, plambdas, how = policy_plan(agent, start)
-    candidates.append(("policy", pviews, plambdas))
-    if agent.best_views is not None:
-        candidates.append(("best-episode", agent.best_views, agent.best_lambdas))
+    pviews, plambdas, how = policy_plan(agent, "value" if protocol == "paper" else start)
+    candidates = [("policy", pviews, plambdas)]
     g = heuristic(instance, "greedy", rcc)
-    candidates.append(("greedy", g.views, g.lambdas))
+    if protocol != "paper":
+        if agent.best_views is not None:
+            candidates.append(("best-episode", agent.best_views, agent.best_lambdas))
+        candidates.append(("greedy", g.views, g.lambdas))
     source, views, lambdas = min(candidates, key=lambda c: len(c[1]))  # first wins ties: policy first
     out = Plan(method=method, views=list(views), coverage=coverage_of(instance, views), rcc=rcc,
                n_candidates=instance.n_views, lambdas=list(lambdas), source=source,
                episodes=agent.episodes_done, ms_per_episode=ms,
-               params={**agent.config.to_dict(), "start": how, "episodes": agent.episodes_done,
+               params={**agent.config.to_dict(), "start": how, "protocol": protocol,
+                       "episodes": agent.episodes_done,
                        "ms_per_episode": ms, "nbv_cache_hit_rate": agent.env.hit_rate,
                        "policy_views": len(pviews), "policy_plan": list(pviews), "greedy_views": g.n_views},
                trace=[f"policy {len(pviews)} views, best episode "
