@@ -2,6 +2,7 @@
 
 import csv
 
+import numpy as np
 import trimesh
 
 from viewplan.cli import main
@@ -14,21 +15,31 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
     trimesh.creation.box().subdivide().export(meshes / "box.ply")
     trimesh.creation.icosphere(subdivisions=2).export(meshes / "ball.obj")
     (meshes / "broken.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 2\nend_header\n")
+    (meshes / "MANIFEST.tsv").write_text("file\tobject\nbox.ply\tknot\nball.obj\tduck\n")  # knot: the paper's 0.99
     out = tmp_path / "out"
     args = ["report", str(meshes), "--out", str(out), "--cameras", "sphere:16", "--width", "64", "--height", "48",
-            "--episodes", "15", "--fig8-rccs", "1.0", "0.9", "--fig8-episodes", "5", "--time-limit", "5"]
+            "--episodes", "15", "--fig8-rccs", "1.0", "0.9", "--fig8-episodes", "5", "--time-limit", "5",
+            "--paper-rcc"]
     assert main(args) == 0
+    import json
+
+    records = {r["name"]: r for r in json.loads((out / "results.json").read_text())}
+    assert records["box"]["rcc"] == 0.99 and records["ball"]["rcc"] == 1.0
+    assert records["box"]["episodes"] == 15 and records["box"]["visibility"] == "surface"
+    assert records["box"]["protocol"]["td:paper"] == "paper" and records["box"]["protocol"]["td"] == "product"
     table = (out / "table.md").read_text()
     header = table.splitlines()[0]
     assert header in ("| | ball | box |", "| | box | ball |") and "Skipped: broken" in table and "**" in table
     rows = {r[0]: r[1:] for r in csv.reader(open(out / "table.csv"))}
-    for method in ("Greedy", "SARSA", "Watkins-Q", "TD", "Exact (best plan)"):
+    assert rows["RCC"] == ["1.0", "0.99"] or rows["RCC"] == ["0.99", "1.0"]
+    for method in ("Greedy", "SARSA", "Watkins-Q", "TD", "TD (paper's protocol)", "Multi-start greedy",
+                   "Exact (best plan)"):
         assert all(int(v) > 0 for v in rows[method])
     for k in range(2):  # agents never worse than greedy, exact never above them, bound below the best plan
         assert all(int(rows[m][k]) <= int(rows["Greedy"][k]) for m in ("SARSA", "Watkins-Q", "TD"))
         assert int(rows["Proven lower bound"][k]) <= int(rows["Exact (best plan)"][k])
     for name in ("fig7_convergence.png", "fig8_views_vs_rcc.png", "meshes/box_coverage.png",
-                 "meshes/box_greedy_overlap.png", "run.json"):
+                 "meshes/box_greedy_overlap.png", "meshes/box_fig6.png", "meshes/ball_fig6.png", "run.json"):
         assert (out / name).stat().st_size > 100
     scene = trimesh.load(out / "meshes" / "box_coverage.glb")
     assert "coverage" in scene.geometry and any(k.startswith("camera_") for k in scene.geometry)
@@ -41,3 +52,19 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
     cached = sorted((tmp_path / "cache" / "visibility").iterdir())
     assert main(args) == 0
     assert sorted((tmp_path / "cache" / "visibility").iterdir()) == cached
+
+
+def test_fig6_pairs_each_visited_state_with_its_return():
+    from viewplan.report.learning import policy_value, value_scatter
+    from viewplan.rl import planning
+
+    from .helpers import random_instance
+
+    inst = random_instance(44, views=12)
+    agent = planning.train(inst, "td", 1.0, episodes=300, seed=0)[0]
+    est, act = value_scatter(agent)
+    views, _ = planning.rollout(agent, int(agent.env.starts[0]))
+    first = tuple(views[:1])
+    assert -len(views) in act and policy_value(agent, first) in est
+    assert np.all(act <= -1) and len(est) == len(act) >= len(agent.env.starts)
+    assert np.corrcoef(est, act)[0, 1] > 0.5  # a trained value tracks the return

@@ -290,7 +290,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from-results", nargs="+", default=None, metavar="RESULTS_JSON",
                    help="only rebuild table and figures from earlier runs' results.json")
     add_spec_options(p, VISIBILITY_OPTIONS + ("rcc", "episodes", "seed", "time_limit"), **REPORT_DEFAULTS)
-    p.add_argument("--methods", nargs="+", default=list(TABLE_METHODS))
+    p.add_argument("--methods", nargs="+", default=list(TABLE_METHODS),
+                   help="planning methods; AGENT:paper plans with the paper's protocol")
+    p.add_argument("--paper-rcc", action="store_true",
+                   help="RCC 0.99 for the paper's first group of objects, 1.0 for the rest (MANIFEST.tsv 'object')")
     p.add_argument("--fig8-rccs", type=float, nargs="*", default=list(FIG8_RCCS))
     p.add_argument("--fig8-episodes", type=int, default=300)
     p.add_argument("--fig8-time-limit", type=float, default=10.0)

@@ -20,7 +20,35 @@ from . import pictures
 
 LABELS = {"greedy": "Greedy", "alternating": "Alternating-λ", "sarsa": "SARSA", "watkins-q": "Watkins-Q",
           "td": "TD", "textbook-greedy": "Textbook greedy", "multistart-greedy": "Multi-start greedy",
-          "exact": "Exact (best plan)"}
+          "exact": "Exact (best plan)", "sarsa:paper": "SARSA (paper's protocol)",
+          "watkins-q:paper": "Watkins-Q (paper's protocol)", "td:paper": "TD (paper's protocol)"}
+#: The paper's first group of objects, planned at RCC 0.99 (the rest at 1.0), by the ``object``
+#: column of a ``MANIFEST.tsv`` beside the meshes (``--paper-rcc``).
+PAPER_RCC_099 = {"mountains", "yosemite_valley", "wind_turbine", "skull", "statue_of_liberty", "engine_block",
+                 "knot", "plane"}
+
+
+def split_method(key: str) -> tuple[str, str]:
+    """A report method key -> (planning method, agents' protocol): ``td:paper`` -> (``td``, ``paper``)."""
+    name, _, protocol = key.partition(":")
+    if protocol == "paper" and name in vmethods.AGENTS:
+        return name, "paper"
+    return key, "product"
+
+
+def paper_rcc(path: Path, default: float) -> float:
+    """The paper's RCC for a mesh: 0.99 for its first group of objects, 1.0 for the rest; ``default``
+    when no MANIFEST.tsv beside the mesh names it."""
+    manifest = path.parent / "MANIFEST.tsv"
+    if manifest.exists():
+        rows = [line.split("\t") for line in manifest.read_text().splitlines()]
+        header = rows[0]
+        if "file" in header and "object" in header:
+            i, j = header.index("file"), header.index("object")
+            for row in rows[1:]:
+                if len(row) > max(i, j) and row[i] == path.name:
+                    return 0.99 if row[j] in PAPER_RCC_099 else 1.0
+    return default
 
 
 @dataclass
@@ -37,6 +65,10 @@ class MeshResult:
     lp_bound: float | None = None
     optimal: bool | None = None
     by_rcc: dict = field(default_factory=dict)  # rcc -> {method: n_views}
+    rcc: float | None = None  # the RCC of the table's rows
+    visibility: str = ""
+    episodes: int | None = None  # per agent
+    protocol: dict = field(default_factory=dict)  # method -> product | paper
     error: str = ""
 
 
@@ -59,7 +91,9 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
     from ..spec import spec_from_args
 
     res = MeshResult(path.stem)
-    base = spec_from_args(args, mesh=path, visibility_only=True)
+    rcc = paper_rcc(path, args.rcc) if getattr(args, "paper_rcc", False) else args.rcc
+    base = spec_from_args(args, mesh=path, visibility_only=True, rcc=rcc)
+    res.rcc, res.visibility, res.episodes = rcc, base.visibility, base.episodes
     try:
         vis = pipeline.visibility(base, log.views(path.stem))
     except ViewplanError as exc:
@@ -67,32 +101,36 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
         return res, None
     mesh, cams = vis.mesh, vis.cameras
     res.candidates, res.faces = len(cams), mesh.n_faces
-    plans = {}
+    plans, agents = {}, {}
     for method in args.methods:
         log.status(f"{path.stem}: {method}")
-        run = pipeline.plan(base.replace(method=method, visibility_only=False), vis,
-                            log.episode(method) if method in vmethods.AGENTS else None)
+        name, protocol = split_method(method)
+        run = pipeline.plan(base.replace(method=name, protocol=protocol, visibility_only=False), vis,
+                            log.episode(method) if name in vmethods.AGENTS else None)
         p = plans[method] = run.plan
         res.views[method], res.seconds[method] = p.n_views, p.seconds
-        if method in vmethods.AGENTS:
+        if name in vmethods.AGENTS:
+            res.protocol[method] = protocol
             res.ms_per_episode[method] = p.params["ms_per_episode"]
             res.sources[method] = p.source
             res.histories[method] = list(run.agent.history)
+            agents[method] = run.agent
         if method == "exact":
             res.lower_bound, res.lp_bound, res.optimal = p.lower_bound, p.lp_bound, p.optimal
     for rcc in args.fig8_rccs:
         row = {}
         for method in args.methods:
-            if rcc == args.rcc:
+            if rcc == res.rcc:
                 row[method] = res.views[method]
                 continue
             log.status(f"{path.stem}: {method} at RCC {rcc}")
-            spec = base.replace(method=method, rcc=rcc, visibility_only=False, episodes=args.fig8_episodes,
-                                time_limit=args.fig8_time_limit)
+            name, protocol = split_method(method)
+            spec = base.replace(method=name, protocol=protocol, rcc=rcc, visibility_only=False,
+                                episodes=args.fig8_episodes, time_limit=args.fig8_time_limit)
             row[method] = pipeline.plan(spec, vis).plan.n_views
         res.by_rcc[rcc] = row
     best = min(plans.values(), key=lambda p: p.n_views)
-    return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy")}
+    return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy"), "agents": agents}
 
 
 def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
@@ -103,6 +141,13 @@ def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
         pictures.multiplicity_render(mesh, seen, ctx["greedy"].views, folder / f"{res.name}_greedy_overlap.png",
                                      size=(640, 480))
     pictures.export_coverage_scene(mesh, seen, cams, best.views, folder / f"{res.name}_coverage.glb")
+    agents = ctx.get("agents") or {}
+    if agents:  # Fig. 6 for TD (the paper's), else the first agent run
+        from .learning import write_value_scatter
+
+        name = next((m for m in ("td:paper", "td") if m in agents), next(iter(agents)))
+        write_value_scatter(agents[name], folder / f"{res.name}_fig6.png",
+                            title=f"{res.name}, {name}: estimated vs actual return")
 
 
 def write_table(out: Path, results: list[MeshResult], methods) -> None:
@@ -113,7 +158,8 @@ def write_table(out: Path, results: list[MeshResult], methods) -> None:
     if "exact" in methods:
         rows.append(("Proven lower bound", [r.lower_bound for r in ok]))
         rows.append(("Optimal", ["yes" if r.optimal else "no" for r in ok]))
-    agents = [m for m in methods if m in vmethods.AGENTS]
+    rows.insert(1, ("RCC", [r.rcc for r in ok]))
+    agents = [m for m in methods if split_method(m)[0] in vmethods.AGENTS]
     for m in agents:
         rows.append((f"{LABELS[m]} ms/episode", [_fmt(r.ms_per_episode.get(m)) for r in ok]))
     for m in agents:
@@ -155,7 +201,7 @@ def write_figures(out: Path, results: list[MeshResult], methods) -> None:
     import matplotlib.pyplot as plt
 
     ok = [r for r in results if not r.error]
-    agents = [m for m in methods if m in vmethods.AGENTS]
+    agents = [m for m in methods if split_method(m)[0] in vmethods.AGENTS]
     fig, ax = plt.subplots(figsize=(7, 4))
     for m in agents:
         curves = [np.asarray(r.histories[m], float) for r in ok if r.histories.get(m)]
@@ -239,7 +285,7 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     paths = expand(args.inputs)
     for m in args.methods:
-        vmethods.parse_method(m)
+        vmethods.parse_method(split_method(m)[0])
     start = time.perf_counter()
     log = Log(len(paths))
     results = []
