@@ -81,6 +81,7 @@ def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
     for method in ("sarsa", "watkins-q", "td"):
         agent = make_agent(instance, method, rcc, Config(episodes=episodes))
         ms = _timed(agent, episodes)
+        hit_rate = agent.env.hit_rate
         # the reference reuses the warmed environment so that only the network differs
         ref = make_agent(instance, method, rcc, Config(episodes=episodes))
         ref.env = agent.env
@@ -92,5 +93,5 @@ def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
         print(f"{method:10s} cold {ms[:10].mean():8.2f} ms/ep (first 10), steady {ms[steady_from:].mean():7.3f} ms/ep "
               f"(episodes {steady_from}-{episodes}); warm cache {warm.mean():7.3f} ms/ep, dense reference "
               f"{dense.mean():7.3f} ms/ep: {dense.mean() / warm.mean():5.1f}x; NBV cache hit rate "
-              f"{agent.env.hit_rate:.3f}; best {len(agent.best_views)} views")
+              f"{hit_rate:.3f} (training); best {len(agent.best_views)} views")
     return 0
