@@ -175,8 +175,29 @@ class Client:
     def status(self, job_id: str) -> dict:
         return job_dict(self._call(self._stub.GetJob, pb.GetJobRequest(job_id=job_id)))
 
-    def list_jobs(self) -> list[dict]:
-        return [job_dict(j) for j in self._call(self._stub.ListJobs, pb.ListJobsRequest()).jobs]
+    def list_jobs(self, page_size: int = 0) -> list[dict]:
+        """Every job (summaries: an explicit camera list is left out), oldest first, page by page."""
+        return [job_dict(j) for j in self._pages(self._stub.ListJobs, pb.ListJobsRequest, "jobs", page_size)]
+
+    def delete_job(self, job_id: str) -> None:
+        self._call(self._stub.DeleteJob, pb.DeleteJobRequest(job_id=job_id))
+
+    def list_meshes(self, page_size: int = 0) -> list[dict]:
+        return [{"mesh_id": m.mesh_id, "filename": m.filename, "size": m.size, "faces": m.faces,
+                 "vertices": m.vertices, "created_at": m.created_at}
+                for m in self._pages(self._stub.ListMeshes, pb.ListMeshesRequest, "meshes", page_size)]
+
+    def delete_mesh(self, mesh_id: str) -> None:
+        self._call(self._stub.DeleteMesh, pb.DeleteMeshRequest(mesh_id=mesh_id))
+
+    def _pages(self, rpc, request_type, field: str, page_size: int):
+        token = ""
+        while True:
+            reply = self._call(rpc, request_type(page_size=page_size, page_token=token))
+            yield from getattr(reply, field)
+            token = reply.next_page_token
+            if not token:
+                return
 
     def cancel(self, job_id: str) -> dict:
         return job_dict(self._call(self._stub.CancelJob, pb.CancelJobRequest(job_id=job_id)))

@@ -14,6 +14,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tls-cert", default=None)
     p.add_argument("--tls-key", default=None)
     p.add_argument("--token", default=None, help="require 'authorization: Bearer TOKEN'")
+    p.add_argument("--max-watchers", type=int, default=256, help="WatchJob streams open at once")
+    p.add_argument("--max-uploads", type=int, default=16, help="UploadMesh streams open at once")
+    p.add_argument("--max-job-seconds", type=float, default=3600.0,
+                   help="largest time_limit a job may ask for (seconds)")
 
 
 def _run(args) -> int:

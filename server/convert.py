@@ -115,9 +115,15 @@ def spec_to_proto(job: StoredJob) -> pb.JobSpec:
     return out
 
 
-def job_to_proto(job: dict) -> pb.Job:
+def job_to_proto(job: dict, summary: bool = False) -> pb.Job:
+    """A stored job; a ``summary`` (list replies, watch events) leaves out an explicit camera list,
+    which can be megabytes, and gives its length as ``n_cameras``."""
     p = job["progress"]
-    return pb.Job(job_id=job["id"], state=STATES[job["state"]], spec=spec_to_proto(StoredJob.from_dict(job["spec"])),
+    spec = spec_to_proto(StoredJob.from_dict(job["spec"]))
+    n_cameras = len(spec.cameras.list.cameras) if spec.cameras.WhichOneof("source") == "list" else 0
+    if summary and n_cameras:
+        spec.cameras.list.Clear()
+    return pb.Job(job_id=job["id"], state=STATES[job["state"]], spec=spec, n_cameras=n_cameras,
                   progress=pb.Progress(stage=p.get("stage", ""), fraction=p.get("fraction", 0.0),
                                        episode=p.get("episode", 0), current_views=p.get("current_views", 0),
                                        best_views=p.get("best_views", 0)),
@@ -132,5 +138,38 @@ def result_to_proto(result: dict) -> pb.Result:
                      view_face_counts=result.get("view_face_counts", []), plan_json=json.dumps(result),
                      visibility_only=result.get("visibility_only", False), order=result.get("order", []),
                      tour_length=result.get("tour_length", 0.0),
-                     flights=[pb.Flight(views=f["views"], length=f["length"]) for f in result.get("flights", [])])
+                     flights=[pb.Flight(views=f["views"], length=f["length"]) for f in result.get("flights", [])],
+                     source=result.get("source") or "", episodes=result.get("episodes") or 0,
+                     ms_per_episode=result.get("ms_per_episode") or 0.0,
+                     **{k: result[k] for k in ("lower_bound", "optimal") if result.get(k) is not None})
+
+
+def mesh_to_proto(m: dict) -> pb.MeshInfo:
+    return pb.MeshInfo(mesh_id=m["id"], filename=m["filename"], size=m["size"], faces=m["faces"],
+                       vertices=m["vertices"], created_at=m["created"])
+
+
+#: Page sizes of the list RPCs: the default when 0, and the most per reply (about 1 KB each).
+PAGE_SIZE, MAX_PAGE_SIZE = 50, 500
+
+
+def page_size(n: int) -> int:
+    if n > MAX_PAGE_SIZE:
+        raise BadRequest(f"page_size: at most {MAX_PAGE_SIZE}, got {n}")
+    return n or PAGE_SIZE
+
+
+def page_token(row: dict) -> str:
+    """An opaque token for the page after ``row``: its (created, id), hex-encoded."""
+    return json.dumps([row["created"], row["id"]]).encode().hex()
+
+
+def after_token(token: str) -> tuple | None:
+    if not token:
+        return None
+    try:
+        created, key = json.loads(bytes.fromhex(token))
+        return float(created), str(key)
+    except (ValueError, TypeError):
+        raise BadRequest("page_token: not a token this server gave") from None
 

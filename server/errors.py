@@ -39,7 +39,10 @@ def status_of(exc: Exception) -> tuple[grpc.StatusCode, str]:
         return grpc.StatusCode.INVALID_ARGUMENT, str(exc)  # the message starts with the field name
     if isinstance(exc, Cancelled):
         return grpc.StatusCode.CANCELLED, str(exc) or "cancelled"
-    return grpc.StatusCode.INTERNAL, f"{type(exc).__name__}: {exc}"
+    import traceback
+
+    traceback.print_exception(exc)  # the server log keeps the details; the client gets no internals
+    return grpc.StatusCode.INTERNAL, "internal error (see the server log)"
 
 
 def mapped(method):

@@ -28,13 +28,13 @@ class TokenAuth(grpc.ServerInterceptor):
     """Require ``authorization: Bearer <token>``; health and reflection stay open (for probes)."""
 
     def __init__(self, token: str):
-        self._expected = f"Bearer {token}".encode()
+        self._expected = token.encode()
 
     def intercept_service(self, continuation, details):
         if details.method.startswith(OPEN_METHODS):
             return continuation(details)
-        given = dict(details.invocation_metadata).get("authorization", "").encode()
-        if hmac.compare_digest(given, self._expected):
+        scheme, _, given = dict(details.invocation_metadata).get("authorization", "").strip().partition(" ")
+        if scheme.lower() == "bearer" and hmac.compare_digest(given.strip().encode(), self._expected):
             return continuation(details)
         handler = continuation(details)
 
@@ -52,19 +52,31 @@ class TokenAuth(grpc.ServerInterceptor):
         return grpc.unary_unary_rpc_method_handler(deny)
 
 
+#: RPC threads kept for unary calls and health checks, beyond those streams may hold.
+UNARY_THREADS = 32
+
+
 def create_server(address="127.0.0.1:0", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
-                  tls_key=None, token=None, max_queued=64, threads=16):
+                  tls_key=None, token=None, max_queued=64, max_watchers=256, max_uploads=16,
+                  max_job_seconds=3600.0):
     """Build the server (not started) and bind it: returns ``(server, port, parts)`` where ``parts``
     holds the ``store``, the job ``manager`` and the ``health`` servicer. ``127.0.0.1:0`` picks a free
-    port, as tests do. Start with :func:`start`, stop with :func:`stop`."""
+    port, as tests do. Start with :func:`start`, stop with :func:`stop`.
+
+    Streams cannot starve the rest: at most ``max_watchers`` WatchJob and ``max_uploads`` UploadMesh
+    streams are open at once (more get RESOURCE_EXHAUSTED), and the thread pool holds
+    :data:`UNARY_THREADS` more than they can take, for unary calls and health checks."""
     store = Store(data_dir)
+    store.clear_uploads()
     recovered = store.recover()
     manager = Manager(store, workers)
     interceptors = [TokenAuth(token)] if token else []
+    threads = max_watchers + max_uploads + UNARY_THREADS
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=threads), interceptors=interceptors,
                          options=[("grpc.max_receive_message_length", 4 << 20),
                                   ("grpc.max_send_message_length", 4 << 20)])
-    pb_grpc.add_ViewPlannerServicer_to_server(ViewPlanner(store, manager, max_mesh_mb, max_queued), server)
+    servicer = ViewPlanner(store, manager, max_mesh_mb, max_queued, max_watchers, max_uploads, max_job_seconds)
+    pb_grpc.add_ViewPlannerServicer_to_server(servicer, server)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
     reflection.enable_server_reflection((SERVICE, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
@@ -94,10 +106,10 @@ def stop(server, parts, grace: float = 10.0) -> None:
 
 
 def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
-          tls_key=None, token=None, max_queued=64, threads=16) -> int:
+          tls_key=None, token=None, max_queued=64, max_watchers=256, max_uploads=16, max_job_seconds=3600.0) -> int:
     try:
         server, port, parts = create_server(address, data_dir, workers, max_mesh_mb, tls_cert, tls_key, token,
-                                            max_queued, threads)
+                                            max_queued, max_watchers, max_uploads, max_job_seconds)
     except (ValueError, OSError) as exc:
         print(f"viewplan serve: {exc}", file=sys.stderr)
         return 2
@@ -122,4 +134,4 @@ def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_me
 
 def run(args) -> int:
     return serve(args.address, args.data_dir, args.workers, args.max_mesh_mb, args.tls_cert, args.tls_key,
-                 args.token, args.max_queued)
+                 args.token, args.max_queued, args.max_watchers, args.max_uploads, args.max_job_seconds)

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -18,16 +20,39 @@ from . import store as st
 from .errors import BadRequest, FailedPrecondition, NotFound, ResourceExhausted, mapped
 
 CHUNK = 1 << 20  # 1 MiB, the most a chunk may carry either way
-WATCH_POLL_S = 0.2
+WATCH_POLL_S = 0.3
+
+
+class Slots:
+    """At most ``n`` holders at once; one more is refused at once (RESOURCE_EXHAUSTED)."""
+
+    def __init__(self, n: int, what: str):
+        self._sem, self.n, self.what = threading.BoundedSemaphore(n), n, what
+
+    @contextlib.contextmanager
+    def hold(self):
+        if not self._sem.acquire(blocking=False):
+            raise ResourceExhausted(f"{self.n} {self.what} streams are open, the most this server allows; retry later")
+        try:
+            yield
+        finally:
+            self._sem.release()
 
 
 class ViewPlanner(pb_grpc.ViewPlannerServicer):
-    def __init__(self, store: st.Store, manager, max_mesh_mb: float = 256.0, max_queued: int = 64):
+    def __init__(self, store: st.Store, manager, max_mesh_mb: float = 256.0, max_queued: int = 64,
+                 max_watchers: int = 256, max_uploads: int = 16, max_job_seconds: float = 3600.0):
         self.store, self.manager = store, manager
         self.max_mesh_bytes, self.max_queued = int(max_mesh_mb * (1 << 20)), max_queued
+        self.watchers, self.uploads = Slots(max_watchers, "WatchJob"), Slots(max_uploads, "UploadMesh")
+        self.max_job_seconds = max_job_seconds
 
     @mapped
     def UploadMesh(self, request_iterator, context):
+        with self.uploads.hold():
+            return self._upload(request_iterator)
+
+    def _upload(self, request_iterator):
         first = next(request_iterator, None)
         if first is None or first.WhichOneof("part") != "header":
             raise BadRequest("upload: the first message must be a header")
@@ -59,7 +84,7 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
             if known:
                 return pb.UploadMeshResponse(mesh_id=mesh_id, already_stored=True, faces=known["faces"],
                                              vertices=known["vertices"])
-            mesh = vm.load(tmp)  # MeshError -> INVALID_ARGUMENT; nothing is stored
+            mesh = vm.load(tmp, name=Path(head.filename).name)  # MeshError -> INVALID_ARGUMENT; nothing stored
             os.replace(tmp, self.store.mesh_path(mesh_id, head.filename))
             self.store.add_mesh(mesh_id, head.filename, size, mesh.n_faces, len(mesh.vertices))
             return pb.UploadMeshResponse(mesh_id=mesh_id, faces=mesh.n_faces, vertices=len(mesh.vertices))
@@ -69,11 +94,16 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
     @mapped
     def CreateJob(self, request, context):
         job = convert.spec_from_proto(request.spec)
+        if not request.spec.HasField("time_limit") and job.spec.time_limit > self.max_job_seconds:
+            job = convert.StoredJob(job.mesh_id, job.spec.replace(time_limit=self.max_job_seconds))  # unset: the cap
+        if job.spec.time_limit > self.max_job_seconds:
+            raise BadRequest(f"spec.time_limit: at most {self.max_job_seconds:g} seconds on this server, "
+                             f"got {job.spec.time_limit:g}")
         meta = self.store.get_mesh(job.mesh_id)
         if meta is None:
             raise NotFound(f"spec.mesh_id: no mesh {job.mesh_id!r}; upload it first")
         try:
-            mesh = vm.load(self.store.mesh_path(job.mesh_id, meta["filename"]))
+            mesh = vm.load(self.store.mesh_path(job.mesh_id, meta["filename"]), name=meta["filename"])
         except MeshError as exc:
             raise FailedPrecondition(f"stored mesh is unreadable: {exc}") from None
         try:
@@ -98,7 +128,37 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
 
     @mapped
     def ListJobs(self, request, context):
-        return pb.ListJobsResponse(jobs=[convert.job_to_proto(j) for j in self.store.list_jobs()])
+        n = convert.page_size(request.page_size)
+        jobs = self.store.list_jobs(convert.after_token(request.page_token), n + 1)
+        more = len(jobs) > n
+        jobs = jobs[:n]
+        return pb.ListJobsResponse(jobs=[convert.job_to_proto(j, summary=True) for j in jobs],
+                                   next_page_token=convert.page_token(jobs[-1]) if more else "")
+
+    @mapped
+    def DeleteJob(self, request, context):
+        job = self._job(request.job_id)
+        if not self.store.delete_job(job["id"]):
+            raise FailedPrecondition(f"job_id: job {job['id']} is {job['state']}; cancel it or wait for it to end")
+        return pb.DeleteJobResponse()
+
+    @mapped
+    def ListMeshes(self, request, context):
+        n = convert.page_size(request.page_size)
+        meshes = self.store.list_meshes(convert.after_token(request.page_token), n + 1)
+        more = len(meshes) > n
+        meshes = meshes[:n]
+        return pb.ListMeshesResponse(meshes=[convert.mesh_to_proto(m) for m in meshes],
+                                     next_page_token=convert.page_token(meshes[-1]) if more else "")
+
+    @mapped
+    def DeleteMesh(self, request, context):
+        outcome = self.store.delete_mesh(request.mesh_id)
+        if outcome == "missing":
+            raise NotFound(f"mesh_id: no mesh {request.mesh_id!r}")
+        if outcome == "in use":
+            raise FailedPrecondition(f"mesh_id: a queued or running job uses mesh {request.mesh_id}")
+        return pb.DeleteMeshResponse()
 
     @mapped
     def CancelJob(self, request, context):
@@ -109,16 +169,17 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
 
     @mapped
     def WatchJob(self, request, context):
-        job = self._job(request.job_id)
-        last = None
-        while context.is_active():
-            if job["updated"] != last:
-                last = job["updated"]
-                yield pb.JobEvent(job=convert.job_to_proto(job))
-            if job["state"] in st.TERMINAL:
-                return
-            time.sleep(WATCH_POLL_S)
+        with self.watchers.hold():
             job = self._job(request.job_id)
+            last = None
+            while context.is_active():
+                if job["updated"] != last:
+                    last = job["updated"]
+                    yield pb.JobEvent(job=convert.job_to_proto(job, summary=True))
+                if job["state"] in st.TERMINAL:
+                    return
+                time.sleep(WATCH_POLL_S)
+                job = self._job(request.job_id)
 
     @mapped
     def GetResult(self, request, context):

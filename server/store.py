@@ -55,6 +55,13 @@ class Store:
         with self._connect() as db:
             db.executescript(_SCHEMA)
 
+    def clear_uploads(self) -> int:
+        """Remove partial uploads a killed server left behind (call once at start); returns how many."""
+        stale = [f for f in (self.root / "uploads").iterdir() if f.is_file()]
+        for f in stale:
+            f.unlink(missing_ok=True)
+        return len(stale)
+
     def _connect(self) -> sqlite3.Connection:
         db = sqlite3.connect(self.db_path, timeout=30, isolation_level=None)
         db.execute("PRAGMA journal_mode=WAL")
@@ -97,9 +104,54 @@ class Store:
             row = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _job(row) if row else None
 
-    def list_jobs(self) -> list[dict]:
+    def list_jobs(self, after: tuple | None = None, limit: int = -1) -> list[dict]:
+        """Jobs oldest first; ``after`` = (created, id) of the last job of the previous page."""
         with self._connect() as db:
-            return [_job(r) for r in db.execute("SELECT * FROM jobs ORDER BY created")]
+            if after is None:
+                rows = db.execute("SELECT * FROM jobs ORDER BY created, id LIMIT ?", (limit,))
+            else:
+                rows = db.execute("SELECT * FROM jobs WHERE (created, id) > (?, ?) ORDER BY created, id LIMIT ?",
+                                  (*after, limit))
+            return [_job(r) for r in rows]
+
+    def delete_job(self, job_id: str) -> bool:
+        """Remove a finished job and its files; False when it is queued or running (or unknown)."""
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            cur = db.execute(f"DELETE FROM jobs WHERE id = ? AND state IN ({', '.join('?' * len(TERMINAL))})",
+                             (job_id, *TERMINAL))
+            db.execute("COMMIT")
+        if cur.rowcount:
+            self.result_path(job_id).unlink(missing_ok=True)
+            self.visibility_path(job_id).unlink(missing_ok=True)
+        return bool(cur.rowcount)
+
+    def list_meshes(self, after: tuple | None = None, limit: int = -1) -> list[dict]:
+        with self._connect() as db:
+            if after is None:
+                rows = db.execute("SELECT * FROM meshes ORDER BY created, id LIMIT ?", (limit,))
+            else:
+                rows = db.execute("SELECT * FROM meshes WHERE (created, id) > (?, ?) ORDER BY created, id LIMIT ?",
+                                  (*after, limit))
+            return [dict(r) for r in rows]
+
+    def delete_mesh(self, mesh_id: str) -> str:
+        """``deleted`` | ``missing`` | ``in use`` (a queued or running job names it)."""
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            row = db.execute("SELECT filename FROM meshes WHERE id = ?", (mesh_id,)).fetchone()
+            if row is None:
+                db.execute("ROLLBACK")
+                return "missing"
+            (busy,) = db.execute("SELECT COUNT(*) FROM jobs WHERE state IN (?, ?) AND "
+                                 "json_extract(spec, '$.mesh_id') = ?", (QUEUED, RUNNING, mesh_id)).fetchone()
+            if busy:
+                db.execute("ROLLBACK")
+                return "in use"
+            db.execute("DELETE FROM meshes WHERE id = ?", (mesh_id,))
+            db.execute("COMMIT")
+        self.mesh_path(mesh_id, row["filename"]).unlink(missing_ok=True)
+        return "deleted"
 
     def claim_next(self) -> dict | None:
         """Move the oldest queued job to running (one transaction) and return it."""
@@ -126,7 +178,14 @@ class Store:
         """End a running job; the result file is in place before the state says so."""
         if result is not None:
             atomic_write(self.result_path(job_id), json.dumps(result).encode())
-        progress = {"stage": "done", "fraction": 1.0} if state == SUCCEEDED else None
+        progress = None
+        if state == SUCCEEDED:  # the last event carries the final figures
+            job = self.get_job(job_id)
+            progress = {**(job["progress"] if job else {}), "stage": "done", "fraction": 1.0}
+            if result is not None and not result.get("visibility_only"):
+                progress.update(current_views=result.get("n_views", 0), best_views=result.get("n_views", 0))
+                if result.get("episodes") is not None:
+                    progress["episode"] = result["episodes"]
         with self._connect() as db:
             if progress is None:
                 db.execute("UPDATE jobs SET state = ?, error = ?, updated = ? WHERE id = ? AND state IN (?, ?)",
@@ -146,13 +205,18 @@ class Store:
             db.execute("COMMIT")
         return self.get_job(job_id)
 
-    def recover(self) -> list[str]:
-        """After a crash: running jobs go back to the queue, or fail after MAX_ATTEMPTS tries."""
+    def recover(self, graceful: bool = False) -> list[str]:
+        """Running jobs go back to the queue. After a crash an attempt counts, and a job fails after
+        MAX_ATTEMPTS; a graceful stop (SIGTERM) does not count it."""
         notes = []
         with self._connect() as db:
             db.execute("BEGIN IMMEDIATE")
             for row in db.execute("SELECT id, attempts, cancel FROM jobs WHERE state = ?", (RUNNING,)).fetchall():
-                if row["cancel"]:
+                if graceful and not row["cancel"]:
+                    db.execute("UPDATE jobs SET state = ?, progress = ?, attempts = MAX(attempts - 1, 0), error = ? "
+                               "WHERE id = ?", (QUEUED, json.dumps({"stage": "queued"}),
+                                                "re-queued: the server restarted", row["id"]))
+                elif row["cancel"]:
                     db.execute("UPDATE jobs SET state = ?, error = 'cancelled by request' WHERE id = ?",
                                (CANCELLED, row["id"]))
                 elif row["attempts"] >= MAX_ATTEMPTS:

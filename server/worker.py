@@ -60,9 +60,11 @@ def run_job(data_dir: str, job_id: str) -> None:
     job = StoredJob.from_dict(store.get_job(job_id)["spec"])
     reporter = Reporter(store, job_id)
     try:
+        from viewplan import mesh as vm
+
         meta = store.get_mesh(job.mesh_id)
-        spec = job.spec.replace(mesh=store.mesh_path(job.mesh_id, meta["filename"]),
-                                cache_dir=str(store.root / "cache"))
+        mesh = vm.load(store.mesh_path(job.mesh_id, meta["filename"]), name=meta["filename"])
+        spec = job.spec.replace(mesh=mesh, cache_dir=str(store.root / "cache"))
         result = pipeline.run(spec, reporter)
         vv.save(result.visibility, store.visibility_path(job_id))
         store.finish(job_id, st.SUCCEEDED, result=result.to_dict())
@@ -70,8 +72,11 @@ def run_job(data_dir: str, job_id: str) -> None:
         store.finish(job_id, st.CANCELLED, "cancelled by request")
     except InvalidInputError as exc:
         store.finish(job_id, st.FAILED, str(exc))
-    except Exception as exc:  # noqa: BLE001 -- a job's failure is recorded, never lost
-        store.finish(job_id, st.FAILED, f"{type(exc).__name__}: {exc}")
+    except Exception:  # noqa: BLE001 -- a job's failure is recorded, never lost; details stay in the log
+        import traceback
+
+        traceback.print_exc()
+        store.finish(job_id, st.FAILED, "internal error while running the job (see the server log)")
 
 
 class Manager(threading.Thread):
@@ -126,4 +131,4 @@ class Manager(threading.Thread):
             proc.kill()
             proc.join()
         self._running.clear()
-        self.store.recover()
+        self.store.recover(graceful=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import re
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -19,6 +20,7 @@ from .errors import MeshError
 
 #: Face IDs are rendered as 24-bit colours with 0 meaning background.
 MAX_FACES = 2**24 - 2
+TEXT_SUFFIXES = (".obj", ".off")
 SUPPORTED_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 
 
@@ -205,32 +207,56 @@ def from_arrays(vertices, faces, name: str = "mesh", max_faces: int = MAX_FACES)
     return mesh
 
 
-def load(path, max_faces: int = MAX_FACES) -> Mesh:
+def load(path, max_faces: int = MAX_FACES, name: str | None = None) -> Mesh:
     """Load OBJ/PLY/STL/OFF/GLB with trimesh, flatten a scene, keep the file's face order.
+
+    ``name`` is how messages name the file (default: its file name), so a server can name the
+    client's file rather than its own copy. Text formats (OBJ, OFF) may be UTF-8 or Latin-1.
 
     Raises
     ------
     MeshError
         Missing, unreadable, unsupported or invalid file.
     """
+    import io
+
     import trimesh
 
     path = Path(path)
+    label = name or path.name
     if not path.is_file():
-        raise MeshError(f"no such file: {path}")
-    if path.suffix.lower() not in SUPPORTED_SUFFIXES:
-        raise MeshError(f"unsupported format {path.suffix!r}; use one of {', '.join(SUPPORTED_SUFFIXES)}")
+        raise MeshError(f"no such file: {label}")
+    suffix = path.suffix.lower()
+    if suffix not in SUPPORTED_SUFFIXES:
+        raise MeshError(f"unsupported format {suffix!r}; use one of {', '.join(SUPPORTED_SUFFIXES)}")
     try:
-        loaded = trimesh.load(str(path), process=False)
+        if suffix in TEXT_SUFFIXES:  # decode here: trimesh guesses other encodings with an optional package
+            raw = path.read_bytes()
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                text = raw.decode("latin-1")  # every byte is a character: comments never stop a load
+            loaded = trimesh.load(io.BytesIO(text.encode("utf-8")), file_type=suffix[1:], process=False)
+        else:
+            loaded = trimesh.load(str(path), process=False)
     except Exception as exc:  # trimesh raises many unrelated types on bad files
-        raise MeshError(f"cannot read {path.name}: {exc}") from None
+        raise MeshError(f"cannot read {label}: not a valid {suffix[1:].upper()} file ({_reason(exc)})") from None
     if isinstance(loaded, trimesh.Scene):
         if not loaded.geometry:
-            raise MeshError(f"{path.name} holds no geometry")
+            raise MeshError(f"{label} holds no geometry")
         loaded = loaded.to_mesh()
-    if not isinstance(loaded, trimesh.Trimesh):
-        raise MeshError(f"{path.name} holds no triangles (got {type(loaded).__name__})")
-    return from_arrays(loaded.vertices, loaded.faces, name=path.stem, max_faces=max_faces)
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise MeshError(f"{label} holds no triangles")
+    return from_arrays(loaded.vertices, loaded.faces, name=Path(label).stem, max_faces=max_faces)
+
+
+def _reason(exc: Exception) -> str:
+    """A parser's complaint without file paths or Python reprs."""
+    if isinstance(exc, ImportError):  # trimesh's fallback decoder for undecodable text
+        return "unrecognised content"
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    text = re.sub(r"(/[^\s:'\"]+)+", "<file>", text)
+    return text[:160]
 
 
 def from_trimesh(tm, name: str = "mesh") -> Mesh:

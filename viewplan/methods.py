@@ -51,7 +51,7 @@ def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limi
     elif name in AGENTS:
         from .rl import planning
 
-        out = planning.plan_with_agent(instance, name, rcc, **agent_options)
+        out = planning.plan_with_agent(instance, name, rcc, time_limit=time_limit, **agent_options)
     else:
         out = planners.heuristic(instance, method, rcc)
     if prune_views:

@@ -55,7 +55,9 @@ class JobSpec:
     jobs: int | None = _opt(None, "rendering processes (unset: all cores)")
     method: str = _opt("greedy", "planning method (README: Methods)")
     rcc: float = _opt(1.0, "relative coverage criterion in (0, 1]", "fraction of coverable area")
-    time_limit: float = _opt(60.0, "time limit of the exact solver", "seconds")
+    #: The exact solver stops at it with its best plan and bound; the agents stop training at it
+    #: and plan with what they learned (the plan records the episodes done).
+    time_limit: float = _opt(60.0, "time limit of the exact solver and of the agents' training", "seconds")
     #: Training episodes of the learning agents; ``None``: the agent default (the paper's 100,000).
     episodes: int | None = _opt(None, "training episodes of the agents (unset: 100000)")
     seed: int = _opt(0, "random seed of the agents")

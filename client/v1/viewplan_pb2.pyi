@@ -163,7 +163,7 @@ class Progress(_message.Message):
     def __init__(self, stage: _Optional[str] = ..., fraction: _Optional[float] = ..., episode: _Optional[int] = ..., current_views: _Optional[int] = ..., best_views: _Optional[int] = ...) -> None: ...
 
 class Job(_message.Message):
-    __slots__ = ("job_id", "state", "spec", "progress", "error", "created_at", "updated_at", "attempts")
+    __slots__ = ("job_id", "state", "spec", "progress", "error", "created_at", "updated_at", "attempts", "n_cameras")
     JOB_ID_FIELD_NUMBER: _ClassVar[int]
     STATE_FIELD_NUMBER: _ClassVar[int]
     SPEC_FIELD_NUMBER: _ClassVar[int]
@@ -172,6 +172,7 @@ class Job(_message.Message):
     CREATED_AT_FIELD_NUMBER: _ClassVar[int]
     UPDATED_AT_FIELD_NUMBER: _ClassVar[int]
     ATTEMPTS_FIELD_NUMBER: _ClassVar[int]
+    N_CAMERAS_FIELD_NUMBER: _ClassVar[int]
     job_id: str
     state: JobState
     spec: JobSpec
@@ -180,7 +181,8 @@ class Job(_message.Message):
     created_at: float
     updated_at: float
     attempts: int
-    def __init__(self, job_id: _Optional[str] = ..., state: _Optional[_Union[JobState, str]] = ..., spec: _Optional[_Union[JobSpec, _Mapping]] = ..., progress: _Optional[_Union[Progress, _Mapping]] = ..., error: _Optional[str] = ..., created_at: _Optional[float] = ..., updated_at: _Optional[float] = ..., attempts: _Optional[int] = ...) -> None: ...
+    n_cameras: int
+    def __init__(self, job_id: _Optional[str] = ..., state: _Optional[_Union[JobState, str]] = ..., spec: _Optional[_Union[JobSpec, _Mapping]] = ..., progress: _Optional[_Union[Progress, _Mapping]] = ..., error: _Optional[str] = ..., created_at: _Optional[float] = ..., updated_at: _Optional[float] = ..., attempts: _Optional[int] = ..., n_cameras: _Optional[int] = ...) -> None: ...
 
 class GetJobRequest(_message.Message):
     __slots__ = ("job_id",)
@@ -189,14 +191,72 @@ class GetJobRequest(_message.Message):
     def __init__(self, job_id: _Optional[str] = ...) -> None: ...
 
 class ListJobsRequest(_message.Message):
+    __slots__ = ("page_size", "page_token")
+    PAGE_SIZE_FIELD_NUMBER: _ClassVar[int]
+    PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
+    page_size: int
+    page_token: str
+    def __init__(self, page_size: _Optional[int] = ..., page_token: _Optional[str] = ...) -> None: ...
+
+class ListJobsResponse(_message.Message):
+    __slots__ = ("jobs", "next_page_token")
+    JOBS_FIELD_NUMBER: _ClassVar[int]
+    NEXT_PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
+    jobs: _containers.RepeatedCompositeFieldContainer[Job]
+    next_page_token: str
+    def __init__(self, jobs: _Optional[_Iterable[_Union[Job, _Mapping]]] = ..., next_page_token: _Optional[str] = ...) -> None: ...
+
+class DeleteJobRequest(_message.Message):
+    __slots__ = ("job_id",)
+    JOB_ID_FIELD_NUMBER: _ClassVar[int]
+    job_id: str
+    def __init__(self, job_id: _Optional[str] = ...) -> None: ...
+
+class DeleteJobResponse(_message.Message):
     __slots__ = ()
     def __init__(self) -> None: ...
 
-class ListJobsResponse(_message.Message):
-    __slots__ = ("jobs",)
-    JOBS_FIELD_NUMBER: _ClassVar[int]
-    jobs: _containers.RepeatedCompositeFieldContainer[Job]
-    def __init__(self, jobs: _Optional[_Iterable[_Union[Job, _Mapping]]] = ...) -> None: ...
+class MeshInfo(_message.Message):
+    __slots__ = ("mesh_id", "filename", "size", "faces", "vertices", "created_at")
+    MESH_ID_FIELD_NUMBER: _ClassVar[int]
+    FILENAME_FIELD_NUMBER: _ClassVar[int]
+    SIZE_FIELD_NUMBER: _ClassVar[int]
+    FACES_FIELD_NUMBER: _ClassVar[int]
+    VERTICES_FIELD_NUMBER: _ClassVar[int]
+    CREATED_AT_FIELD_NUMBER: _ClassVar[int]
+    mesh_id: str
+    filename: str
+    size: int
+    faces: int
+    vertices: int
+    created_at: float
+    def __init__(self, mesh_id: _Optional[str] = ..., filename: _Optional[str] = ..., size: _Optional[int] = ..., faces: _Optional[int] = ..., vertices: _Optional[int] = ..., created_at: _Optional[float] = ...) -> None: ...
+
+class ListMeshesRequest(_message.Message):
+    __slots__ = ("page_size", "page_token")
+    PAGE_SIZE_FIELD_NUMBER: _ClassVar[int]
+    PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
+    page_size: int
+    page_token: str
+    def __init__(self, page_size: _Optional[int] = ..., page_token: _Optional[str] = ...) -> None: ...
+
+class ListMeshesResponse(_message.Message):
+    __slots__ = ("meshes", "next_page_token")
+    MESHES_FIELD_NUMBER: _ClassVar[int]
+    NEXT_PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
+    meshes: _containers.RepeatedCompositeFieldContainer[MeshInfo]
+    next_page_token: str
+    def __init__(self, meshes: _Optional[_Iterable[_Union[MeshInfo, _Mapping]]] = ..., next_page_token: _Optional[str] = ...) -> None: ...
+
+class DeleteMeshRequest(_message.Message):
+    __slots__ = ("mesh_id",)
+    MESH_ID_FIELD_NUMBER: _ClassVar[int]
+    mesh_id: str
+    def __init__(self, mesh_id: _Optional[str] = ...) -> None: ...
+
+class DeleteMeshResponse(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
 
 class CancelJobRequest(_message.Message):
     __slots__ = ("job_id",)
@@ -225,7 +285,7 @@ class GetResultRequest(_message.Message):
     def __init__(self, job_id: _Optional[str] = ..., include_visibility: _Optional[bool] = ...) -> None: ...
 
 class Result(_message.Message):
-    __slots__ = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_candidates", "seconds", "view_face_counts", "plan_json", "visibility_only", "order", "tour_length", "flights")
+    __slots__ = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_candidates", "seconds", "view_face_counts", "plan_json", "visibility_only", "order", "tour_length", "flights", "lower_bound", "optimal", "source", "episodes", "ms_per_episode")
     METHOD_FIELD_NUMBER: _ClassVar[int]
     VIEWS_FIELD_NUMBER: _ClassVar[int]
     LAMBDAS_FIELD_NUMBER: _ClassVar[int]
@@ -240,6 +300,11 @@ class Result(_message.Message):
     ORDER_FIELD_NUMBER: _ClassVar[int]
     TOUR_LENGTH_FIELD_NUMBER: _ClassVar[int]
     FLIGHTS_FIELD_NUMBER: _ClassVar[int]
+    LOWER_BOUND_FIELD_NUMBER: _ClassVar[int]
+    OPTIMAL_FIELD_NUMBER: _ClassVar[int]
+    SOURCE_FIELD_NUMBER: _ClassVar[int]
+    EPISODES_FIELD_NUMBER: _ClassVar[int]
+    MS_PER_EPISODE_FIELD_NUMBER: _ClassVar[int]
     method: str
     views: _containers.RepeatedScalarFieldContainer[int]
     lambdas: _containers.RepeatedScalarFieldContainer[float]
@@ -254,7 +319,12 @@ class Result(_message.Message):
     order: _containers.RepeatedScalarFieldContainer[int]
     tour_length: float
     flights: _containers.RepeatedCompositeFieldContainer[Flight]
-    def __init__(self, method: _Optional[str] = ..., views: _Optional[_Iterable[int]] = ..., lambdas: _Optional[_Iterable[float]] = ..., coverage: _Optional[float] = ..., rcc: _Optional[float] = ..., n_views: _Optional[int] = ..., n_candidates: _Optional[int] = ..., seconds: _Optional[float] = ..., view_face_counts: _Optional[_Iterable[int]] = ..., plan_json: _Optional[str] = ..., visibility_only: _Optional[bool] = ..., order: _Optional[_Iterable[int]] = ..., tour_length: _Optional[float] = ..., flights: _Optional[_Iterable[_Union[Flight, _Mapping]]] = ...) -> None: ...
+    lower_bound: int
+    optimal: bool
+    source: str
+    episodes: int
+    ms_per_episode: float
+    def __init__(self, method: _Optional[str] = ..., views: _Optional[_Iterable[int]] = ..., lambdas: _Optional[_Iterable[float]] = ..., coverage: _Optional[float] = ..., rcc: _Optional[float] = ..., n_views: _Optional[int] = ..., n_candidates: _Optional[int] = ..., seconds: _Optional[float] = ..., view_face_counts: _Optional[_Iterable[int]] = ..., plan_json: _Optional[str] = ..., visibility_only: _Optional[bool] = ..., order: _Optional[_Iterable[int]] = ..., tour_length: _Optional[float] = ..., flights: _Optional[_Iterable[_Union[Flight, _Mapping]]] = ..., lower_bound: _Optional[int] = ..., optimal: _Optional[bool] = ..., source: _Optional[str] = ..., episodes: _Optional[int] = ..., ms_per_episode: _Optional[float] = ...) -> None: ...
 
 class Flight(_message.Message):
     __slots__ = ("views", "length")

@@ -54,6 +54,21 @@ class ViewPlannerStub:
                 request_serializer=viewplan_dot_v1_dot_viewplan__pb2.ListJobsRequest.SerializeToString,
                 response_deserializer=viewplan_dot_v1_dot_viewplan__pb2.ListJobsResponse.FromString,
                 _registered_method=True)
+        self.DeleteJob = channel.unary_unary(
+                '/viewplan.v1.ViewPlanner/DeleteJob',
+                request_serializer=viewplan_dot_v1_dot_viewplan__pb2.DeleteJobRequest.SerializeToString,
+                response_deserializer=viewplan_dot_v1_dot_viewplan__pb2.DeleteJobResponse.FromString,
+                _registered_method=True)
+        self.ListMeshes = channel.unary_unary(
+                '/viewplan.v1.ViewPlanner/ListMeshes',
+                request_serializer=viewplan_dot_v1_dot_viewplan__pb2.ListMeshesRequest.SerializeToString,
+                response_deserializer=viewplan_dot_v1_dot_viewplan__pb2.ListMeshesResponse.FromString,
+                _registered_method=True)
+        self.DeleteMesh = channel.unary_unary(
+                '/viewplan.v1.ViewPlanner/DeleteMesh',
+                request_serializer=viewplan_dot_v1_dot_viewplan__pb2.DeleteMeshRequest.SerializeToString,
+                response_deserializer=viewplan_dot_v1_dot_viewplan__pb2.DeleteMeshResponse.FromString,
+                _registered_method=True)
         self.CancelJob = channel.unary_unary(
                 '/viewplan.v1.ViewPlanner/CancelJob',
                 request_serializer=viewplan_dot_v1_dot_viewplan__pb2.CancelJobRequest.SerializeToString,
@@ -94,7 +109,28 @@ class ViewPlannerServicer:
         raise NotImplementedError('Method not implemented!')
 
     def ListJobs(self, request, context):
+        """Jobs oldest first, a page at a time; summaries (spec.cameras without its list, n_cameras set).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def DeleteJob(self, request, context):
+        """A finished job and its result files; FAILED_PRECONDITION while it is queued or running.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def ListMeshes(self, request, context):
         """Missing associated documentation comment in .proto file."""
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def DeleteMesh(self, request, context):
+        """FAILED_PRECONDITION while a queued or running job uses the mesh.
+        """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
@@ -106,7 +142,8 @@ class ViewPlannerServicer:
         raise NotImplementedError('Method not implemented!')
 
     def WatchJob(self, request, context):
-        """Progress events until the job ends.
+        """Progress events until the job ends (job summaries, as ListJobs); the last one carries the final
+        figures. RESOURCE_EXHAUSTED when the server already holds its most open watch streams.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -141,6 +178,21 @@ def add_ViewPlannerServicer_to_server(servicer, server):
                     servicer.ListJobs,
                     request_deserializer=viewplan_dot_v1_dot_viewplan__pb2.ListJobsRequest.FromString,
                     response_serializer=viewplan_dot_v1_dot_viewplan__pb2.ListJobsResponse.SerializeToString,
+            ),
+            'DeleteJob': grpc.unary_unary_rpc_method_handler(
+                    servicer.DeleteJob,
+                    request_deserializer=viewplan_dot_v1_dot_viewplan__pb2.DeleteJobRequest.FromString,
+                    response_serializer=viewplan_dot_v1_dot_viewplan__pb2.DeleteJobResponse.SerializeToString,
+            ),
+            'ListMeshes': grpc.unary_unary_rpc_method_handler(
+                    servicer.ListMeshes,
+                    request_deserializer=viewplan_dot_v1_dot_viewplan__pb2.ListMeshesRequest.FromString,
+                    response_serializer=viewplan_dot_v1_dot_viewplan__pb2.ListMeshesResponse.SerializeToString,
+            ),
+            'DeleteMesh': grpc.unary_unary_rpc_method_handler(
+                    servicer.DeleteMesh,
+                    request_deserializer=viewplan_dot_v1_dot_viewplan__pb2.DeleteMeshRequest.FromString,
+                    response_serializer=viewplan_dot_v1_dot_viewplan__pb2.DeleteMeshResponse.SerializeToString,
             ),
             'CancelJob': grpc.unary_unary_rpc_method_handler(
                     servicer.CancelJob,
@@ -266,6 +318,87 @@ class ViewPlanner:
             '/viewplan.v1.ViewPlanner/ListJobs',
             viewplan_dot_v1_dot_viewplan__pb2.ListJobsRequest.SerializeToString,
             viewplan_dot_v1_dot_viewplan__pb2.ListJobsResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def DeleteJob(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/viewplan.v1.ViewPlanner/DeleteJob',
+            viewplan_dot_v1_dot_viewplan__pb2.DeleteJobRequest.SerializeToString,
+            viewplan_dot_v1_dot_viewplan__pb2.DeleteJobResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def ListMeshes(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/viewplan.v1.ViewPlanner/ListMeshes',
+            viewplan_dot_v1_dot_viewplan__pb2.ListMeshesRequest.SerializeToString,
+            viewplan_dot_v1_dot_viewplan__pb2.ListMeshesResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def DeleteMesh(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/viewplan.v1.ViewPlanner/DeleteMesh',
+            viewplan_dot_v1_dot_viewplan__pb2.DeleteMeshRequest.SerializeToString,
+            viewplan_dot_v1_dot_viewplan__pb2.DeleteMeshResponse.FromString,
             options,
             channel_credentials,
             insecure,

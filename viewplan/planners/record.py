@@ -24,7 +24,9 @@ def check_rcc(rcc: float) -> float:
 
 
 def meets(coverage: float, rcc: float) -> bool:
-    return coverage >= rcc - RCC_TOLERANCE
+    """Whether a cover meets the RCC; nothing covered never does, so a plan has at least one view
+    however small the RCC."""
+    return coverage > 0 and coverage >= rcc - RCC_TOLERANCE
 
 
 @dataclass

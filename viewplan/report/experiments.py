@@ -22,6 +22,7 @@ LABELS = {"greedy": "Greedy", "alternating": "Alternating-λ", "sarsa": "SARSA",
           "td": "TD", "textbook-greedy": "Textbook greedy", "multistart-greedy": "Multi-start greedy",
           "exact": "Exact (best plan)", "sarsa:paper": "SARSA (paper's protocol)",
           "watkins-q:paper": "Watkins-Q (paper's protocol)", "td:paper": "TD (paper's protocol)"}
+REPORT_AGENT_TIME_LIMIT = 1e7  # seconds: no limit in practice
 #: The paper's first group of objects, planned at RCC 0.99 (the rest at 1.0), by the ``object``
 #: column of a ``MANIFEST.tsv`` beside the meshes (``--paper-rcc``).
 PAPER_RCC_099 = {"mountains", "yosemite_valley", "wind_turbine", "skull", "statue_of_liberty", "engine_block",
@@ -105,7 +106,9 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
     for method in args.methods:
         log.status(f"{path.stem}: {method}")
         name, protocol = split_method(method)
-        run = pipeline.plan(base.replace(method=name, protocol=protocol, visibility_only=False), vis,
+        # agents train their whole episode budget here; --time-limit is the exact solver's
+        limit = REPORT_AGENT_TIME_LIMIT if name in vmethods.AGENTS else base.time_limit
+        run = pipeline.plan(base.replace(method=name, protocol=protocol, visibility_only=False, time_limit=limit), vis,
                             log.episode(method) if name in vmethods.AGENTS else None)
         p = plans[method] = run.plan
         res.views[method], res.seconds[method] = p.n_views, p.seconds
@@ -125,8 +128,9 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
                 continue
             log.status(f"{path.stem}: {method} at RCC {rcc}")
             name, protocol = split_method(method)
+            limit = REPORT_AGENT_TIME_LIMIT if name in vmethods.AGENTS else args.fig8_time_limit
             spec = base.replace(method=name, protocol=protocol, rcc=rcc, visibility_only=False,
-                                episodes=args.fig8_episodes, time_limit=args.fig8_time_limit)
+                                episodes=args.fig8_episodes, time_limit=limit)
             row[method] = pipeline.plan(spec, vis).plan.n_views
         res.by_rcc[rcc] = row
     best = min(plans.values(), key=lambda p: p.n_views)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -80,8 +81,11 @@ class Agent:
         if self.best_views is None or len(views) < len(self.best_views):
             self.best_views, self.best_lambdas = list(views), list(lambdas)
 
-    def train(self, episodes: int, callback=None) -> None:
+    def train(self, episodes: int, callback=None, deadline: float | None = None) -> None:
+        """Run ``episodes`` episodes, or fewer when ``time.perf_counter()`` passes ``deadline``."""
         for _ in range(episodes):
+            if deadline is not None and time.perf_counter() > deadline:
+                break
             self.episode()
             if callback is not None:
                 callback(self)

@@ -84,8 +84,10 @@ def policy_plan(agent: Agent, start: str = "rollout") -> tuple[list[int], list[f
 
 
 def train(instance: Instance, method: str, rcc: float, episodes: int | None = None, seed: int | None = None,
-          model=None, progress: bool = False, callback=None, config: Config | None = None) -> tuple[Agent, float]:
-    """Train an agent; returns it and the mean milliseconds per episode."""
+          model=None, progress: bool = False, callback=None, config: Config | None = None,
+          time_limit: float | None = None) -> tuple[Agent, float]:
+    """Train an agent for ``episodes`` or until ``time_limit`` seconds pass; returns it and the mean
+    milliseconds per episode (``agent.episodes_done`` says how many ran)."""
     rcc = check_rcc(rcc)
     config = config or Config()
     if episodes is not None:
@@ -110,23 +112,23 @@ def train(instance: Instance, method: str, rcc: float, episodes: int | None = No
             callback(a)
 
     start = time.perf_counter()
-    agent.train(config.episodes, step)
+    agent.train(config.episodes, step, None if time_limit is None else start + time_limit)
     elapsed = time.perf_counter() - start
     if bar is not None:
         bar.close()
-    return agent, 1000.0 * elapsed / max(config.episodes, 1)
+    return agent, 1000.0 * elapsed / max(agent.episodes_done, 1)
 
 
 def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int | None = None,
                     seed: int | None = None, model=None, progress: bool = False,
                     start: str = "rollout", callback=None, config: Config | None = None,
-                    protocol: str = "product") -> Plan:
+                    protocol: str = "product", time_limit: float | None = None) -> Plan:
     """Train, then return the best of the policy's plan, the best training episode and greedy
     (``protocol='product'``), or the policy's plan from the start of highest value alone
     (``'paper'``); ``params['policy_plan']`` keeps the policy's own views (for the learning plots)."""
     rcc = check_rcc(rcc)
     t0 = time.perf_counter()
-    agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config)
+    agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config, time_limit)
     pviews, plambdas, how = policy_plan(agent, "value" if protocol == "paper" else start)
     candidates = [("policy", pviews, plambdas)]
     g = heuristic(instance, "greedy", rcc)
@@ -144,6 +146,9 @@ def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int |
                        "policy_views": len(pviews), "policy_plan": list(pviews), "greedy_views": g.n_views},
                trace=[f"policy {len(pviews)} views, best episode "
                       f"{len(agent.best_views) if agent.best_views else '-'}, greedy {g.n_views}: {source} wins"])
+    if agent.episodes_done < agent.config.episodes:
+        out.trace.append(f"training stopped at the time limit ({time_limit} s) after {agent.episodes_done} of "
+                         f"{agent.config.episodes} episodes")
     out.seconds = time.perf_counter() - t0
     return out
 
