@@ -9,6 +9,8 @@ dpkg -s libosmesa6 >/dev/null 2>&1 || need+=(libosmesa6)
 python3 -c 'import venv, ensurepip' >/dev/null 2>&1 || need+=(python3-venv python3-pip)
 if [ "${1:-}" = "--dev" ]; then
     command -v openssl >/dev/null 2>&1 || need+=(openssl)  # the TLS test makes a throwaway certificate
+    command -v node >/dev/null 2>&1 || need+=(nodejs)      # the Node.js client test (examples/node)
+    command -v npm >/dev/null 2>&1 || need+=(npm)
 fi
 if [ ${#need[@]} -gt 0 ]; then
     if [ "$(id -u)" -ne 0 ]; then
@@ -23,6 +25,7 @@ fi
 .venv/bin/python -m pip install -q --upgrade pip
 if [ "${1:-}" = "--dev" ]; then
     .venv/bin/python -m pip install -q -e ".[dev]"
+    (cd examples/node && npm ci --no-audit --no-fund --loglevel=error)
 else
     .venv/bin/python -m pip install -q -e .
 fi
