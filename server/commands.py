@@ -26,11 +26,22 @@ def _run(args) -> int:
     return run(args)
 
 
+def _bench(args) -> int:
+    from .bench import run
+
+    return run(args)
+
+
 def register(subparsers) -> None:
     """Hook for the ``viewplan`` CLI (entry point group ``viewplan.commands``)."""
     p = subparsers.add_parser("serve", help="run the gRPC service")
     add_arguments(p)
     p.set_defaults(func=_run)
+    p = subparsers.add_parser("bench-service", help="health latency under open WatchJob streams and planning clients")
+    p.add_argument("--streams", type=int, default=200, help="WatchJob streams held open")
+    p.add_argument("--clients", type=int, default=32, help="clients that each plan and wait")
+    p.add_argument("--workers", type=int, default=2, help="job worker processes")
+    p.set_defaults(func=_bench)
 
 
 def main(argv=None) -> int:

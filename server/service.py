@@ -179,6 +179,8 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
                 if job["state"] in st.TERMINAL:
                     return
                 time.sleep(WATCH_POLL_S)
+                if not context.is_active():  # the client left (or the server stops): no more queries
+                    return
                 job = self._job(request.job_id)
 
     @mapped
