@@ -16,7 +16,7 @@ from .planners.record import Plan, check_rcc
 from .rl.planning import AGENT_CLASSES
 
 AGENTS = tuple(AGENT_CLASSES)
-METHODS = planners.HEURISTICS + ("lambda-greedy:λ", "exact") + AGENTS
+METHODS = planners.HEURISTICS + ("lambda-greedy:λ", "exact", "best") + AGENTS
 
 
 def parse_method(method: str) -> tuple[str, float | None]:
@@ -24,13 +24,13 @@ def parse_method(method: str) -> tuple[str, float | None]:
     name, _, arg = str(method).partition(":")
     if name == "lambda-greedy":
         return name, planners.parse_lambda(method)
-    if arg or name not in planners.HEURISTICS + ("exact",) + AGENTS:
+    if arg or name not in planners.HEURISTICS + ("exact", "best") + AGENTS:
         raise InvalidInputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}", "method")
     return name, None
 
 
 def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limit: float = 60.0,
-         prune_views: bool = False, **agent_options) -> Plan:
+         prune_views: bool = False, beam_width: int = 8, progress=None, **agent_options) -> Plan:
     """Plan with any of :data:`METHODS`; ``agent_options`` go to
     :func:`viewplan.rl.planning.plan_with_agent` (episodes, seed, model, start, callback, ...)."""
     name, _ = parse_method(method)
@@ -38,11 +38,15 @@ def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limi
     if instance.coverable_area <= 0:
         raise InvalidInputError("no candidate view sees any face", "cameras")
     start = time.perf_counter()
-    if name == "exact":
+    if name == "best":
+        from .planners.best import plan_best
+
+        out = plan_best(instance, rcc, time_limit, beam_width, progress)
+    elif name == "exact":
         best = min((planners.heuristic(instance, m, rcc) for m in ("greedy", "textbook-greedy")),
                    key=lambda p: p.n_views)
         warm = planners.prune(instance, best.views, rcc)
-        result = exact.solve(instance, rcc, time_limit, warm_start=warm)
+        result = exact.solve(instance, rcc, time_limit, warm_start=warm, deadline=start + time_limit)
         views = result.views if result.views and len(result.views) <= len(warm) else warm
         out = Plan(method="exact", views=views, coverage=planners.coverage_of(instance, views), rcc=rcc,
                    n_candidates=instance.n_views, optimal=result.optimal and views == result.views,

@@ -57,7 +57,7 @@ class JobSpec:
     rcc: float = _opt(1.0, "relative coverage criterion in (0, 1]", "fraction of coverable area")
     #: The exact solver stops at it with its best plan and bound; the agents stop training at it
     #: and plan with what they learned (the plan records the episodes done).
-    time_limit: float = _opt(60.0, "time limit of the exact solver and of the agents' training", "seconds")
+    time_limit: float = _opt(60.0, "time limit of planning: exact, best, the agents' training", "seconds")
     #: Training episodes of the learning agents; ``None``: the agent default (the paper's 100,000).
     episodes: int | None = _opt(None, "training episodes of the agents (unset: 100000)")
     seed: int = _opt(0, "random seed of the agents")
@@ -68,6 +68,8 @@ class JobSpec:
     protocol: str = _opt("product", "agents' plan: product (never worse than greedy) or paper (policy alone)")
     model: str | None = _opt(None, "load an agent model (.npz)")
     prune: bool = _opt(False, "drop views whose removal keeps the RCC")
+    #: ``best``: states kept per depth by its beam search over λ sequences.
+    beam_width: int = _opt(8, "beam width of --method best's search over λ sequences")
     #: Order the selected views into a short tour (docs/flights.md); implied by ``tour_start`` and
     #: ``max_flight_length``.
     tour: bool = _opt(False, "order the views into a short tour over the camera positions")
@@ -112,6 +114,8 @@ class JobSpec:
             raise InvalidInputError(f"must be a positive number of seconds, got {self.time_limit!r}", "time_limit")
         if self.episodes is not None and not (_is_int(self.episodes) and 0 <= self.episodes <= MAX_EPISODES):
             raise InvalidInputError(f"must be an integer in [0, {MAX_EPISODES}], got {self.episodes!r}", "episodes")
+        if not (_is_int(self.beam_width) and 1 <= self.beam_width <= 1024):
+            raise InvalidInputError(f"must be an integer in [1, 1024], got {self.beam_width!r}", "beam_width")
         if not (_is_int(self.seed) and 0 <= self.seed < 2**63):
             raise InvalidInputError(f"must be a non-negative integer, got {self.seed!r}", "seed")
         if self.start not in STARTS:

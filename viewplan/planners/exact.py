@@ -11,6 +11,7 @@ bound is always reported beside the best plan.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,8 +30,10 @@ class Reduced:
     stats: dict
 
 
-def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_000) -> Reduced:
-    """Merge identical rows, drop implied rows (set cover only) and dominated views."""
+def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_000,
+           deadline: float | None = None) -> Reduced:
+    """Merge identical rows, drop implied rows (set cover only) and dominated views; past
+    ``deadline`` (``time.perf_counter()``) the dominance rounds stop (what they found stays valid)."""
     mesh = instance.mesh
     faces = np.flatnonzero(instance.coverable)
     cols = instance.seen_csc[:, faces].T.tocsr()  # (F_U, V) views seeing each face
@@ -43,11 +46,14 @@ def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_00
     stats["distinct_rows"] = rows.shape[0]
     views = np.arange(instance.n_views)
     for _ in range(3):  # each reduction can enable the other; a few rounds reach a fixed point in practice
+        if deadline is not None and time.perf_counter() > deadline:
+            stats["dominance"] = "stopped at the time limit"
+            break
         before = (rows.shape[0], len(views))
         if full_cover and rows.shape[0] <= max_dominance_rows:
-            keep = ~_dominated_rows(rows)
+            keep = ~_dominated_rows(rows, deadline)
             rows, weights = rows[keep], weights[keep]
-        keep_v = ~_dominated_views(rows.T.tocsr())
+        keep_v = ~_dominated_views(rows.T.tocsr(), deadline)
         rows, views = rows[:, keep_v].tocsr(), views[keep_v]
         if (rows.shape[0], len(views)) == before:
             break
@@ -55,12 +61,15 @@ def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_00
     return Reduced(rows, weights, views, stats)
 
 
-def _subset_pairs(sets: sp.csr_matrix, chunk: int = 1024):
-    """Yield (i, j) index arrays with set i ⊆ set j, i != j (rows of a bool matrix)."""
+def _subset_pairs(sets: sp.csr_matrix, chunk: int = 1024, deadline: float | None = None):
+    """Yield (i, j) index arrays with set i ⊆ set j, i != j (rows of a bool matrix); stops early
+    past ``deadline`` (the pairs found are still right, some are missed)."""
     a = sets.astype(np.float32)
     size = np.diff(sets.indptr)
     at = a.T.tocsc()
     for start in range(0, a.shape[0], chunk):
+        if deadline is not None and time.perf_counter() > deadline:
+            return
         inter = (a[start:start + chunk] @ at).toarray()
         i, j = np.nonzero(inter >= size[start:start + chunk, None] - 0.5)
         i = i + start
@@ -68,21 +77,21 @@ def _subset_pairs(sets: sp.csr_matrix, chunk: int = 1024):
         yield i[keep], j[keep]
 
 
-def _dominated_rows(rows: sp.csr_matrix) -> np.ndarray:
+def _dominated_rows(rows: sp.csr_matrix, deadline: float | None = None) -> np.ndarray:
     """Rows whose view set strictly contains another row's (their constraint is implied)."""
     size = np.diff(rows.indptr)
     out = np.zeros(rows.shape[0], dtype=bool)
-    for small, big in _subset_pairs(rows):
+    for small, big in _subset_pairs(rows, deadline=deadline):
         strict = size[small] < size[big]
         out[big[strict]] = True
     return out
 
 
-def _dominated_views(cols: sp.csr_matrix) -> np.ndarray:
+def _dominated_views(cols: sp.csr_matrix, deadline: float | None = None) -> np.ndarray:
     """Views whose row set is contained in another kept view's; empty views too."""
     size = np.diff(cols.indptr)
     out = size == 0
-    for small, big in _subset_pairs(cols):
+    for small, big in _subset_pairs(cols, deadline=deadline):
         drop = (size[small] < size[big]) | ((size[small] == size[big]) & (small > big))
         out[small[drop]] = True
     return out
@@ -98,17 +107,28 @@ class ExactResult:
 
 
 def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: list[int] | None = None,
-          threads: int | None = None) -> ExactResult:
-    """Minimum views reaching the RCC; the best plan found, its proven lower bound, the LP bound."""
+          threads: int | None = None, deadline: float | None = None) -> ExactResult:
+    """Minimum views reaching the RCC; the best plan found, its proven lower bound, the LP bound.
+
+    The reductions and the solver together keep ``time_limit`` (or ``deadline``, a
+    ``time.perf_counter()`` value, when given)."""
     import highspy
 
+    deadline = deadline if deadline is not None else time.perf_counter() + time_limit
     full = rcc >= 1.0
-    red = reduce(instance, full)
+    red = reduce(instance, full, deadline=time.perf_counter() + 0.3 * max(0.0, deadline - time.perf_counter()))
     r, v = red.rows.shape
     target = rcc * float(red.weights.sum())
 
     h = _quiet_highs(highspy)
-    h.setOptionValue("time_limit", float(time_limit))
+    h.setOptionValue("time_limit", max(0.05, deadline - time.perf_counter()))
+
+    def stop_at_deadline(event):  # HiGHS's own time limit is checked too coarsely in some phases
+        if time.perf_counter() > deadline:
+            event.interrupt()
+
+    h.cbSimplexInterrupt += stop_at_deadline
+    h.cbMipInterrupt += stop_at_deadline
     h.setOptionValue("mip_rel_gap", 0.0)
     if threads:
         h.setOptionValue("threads", int(threads))
@@ -138,6 +158,7 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     lp_bound = float(h.getInfo().objective_function_value)
 
     h.changeColsIntegrality(v, np.arange(v, dtype=np.int32), np.full(v, highspy.HighsVarType.kInteger))
+    h.setOptionValue("time_limit", max(0.05, deadline - time.perf_counter()))  # the LP took its share
     position = {int(view): k for k, view in enumerate(red.views)}
     if warm_start:
         x0 = np.zeros(ncol)

@@ -44,6 +44,8 @@ class Plan:
     lower_bound: int | None = None
     lp_bound: float | None = None
     source: str | None = None  # agents: which of policy | best-episode | greedy won
+    found_by: str | None = None  # best: which component found the plan
+    history: list | None = None  # best: [seconds, best n_views, proven bound] at each improvement
     episodes: int | None = None
     ms_per_episode: float | None = None
     trace: list[str] = field(default_factory=list)
@@ -58,4 +60,6 @@ class Plan:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["n_views"] = self.n_views
+        if self.lower_bound is not None:
+            d["gap"] = self.n_views - self.lower_bound
         return {k: v for k, v in d.items() if v is not None}

@@ -1,0 +1,71 @@
+"""``--method best``: its bound against brute-force optima, never worse than its parts, local search,
+the time limit."""
+
+import itertools
+
+import pytest
+
+from viewplan import methods, planners
+from viewplan.planners import best
+
+from .helpers import instance_from_quads, random_instance
+
+
+def brute_force(inst, rcc):
+    """The fewest views meeting the RCC, by trying every subset in order of size."""
+    for k in range(1, inst.n_views + 1):
+        for views in itertools.combinations(range(inst.n_views), k):
+            if planners.meets(planners.coverage_of(inst, views), rcc):
+                return k
+    raise AssertionError("no cover")
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("rcc", [1.0, 0.9])
+def test_bound_never_exceeds_the_optimum_and_small_instances_are_solved(seed, rcc):
+    inst = random_instance(seed, views=11)
+    opt = brute_force(inst, rcc)
+    p = methods.plan(inst, "best", rcc, time_limit=10)
+    assert planners.meets(planners.coverage_of(inst, p.views), rcc)
+    assert 1 <= p.lower_bound <= opt <= p.n_views
+    assert p.optimal and p.n_views == opt and p.to_dict()["gap"] == 0
+    assert p.found_by and p.history[-1][1:] == [p.n_views, p.lower_bound]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_best_is_never_worse_than_any_component_alone(seed):
+    inst = random_instance(seed + 10, views=14)
+    for rcc in (1.0, 0.95):
+        p = methods.plan(inst, "best", rcc, time_limit=10)
+        alone = [planners.heuristic(inst, m, rcc).n_views for m in planners.HEURISTICS]
+        alone.append(len(best.beam(inst, rcc, best.BEAM_WIDTH, float("inf"))))
+        alone.append(methods.plan(inst, "exact", rcc, time_limit=10).n_views)
+        assert p.n_views <= min(alone)
+
+
+def test_two_views_give_way_to_one_that_sees_both():
+    inst = instance_from_quads(6, [[0, 1, 2], [3, 4], [5], [3, 4, 5]])
+    assert sorted(best.two_for_one(inst, [0, 1, 2], 1.0, float("inf"))) == [0, 3]
+    assert best.two_for_one(inst, [0, 3], 1.0, float("inf")) == [0, 3]  # nothing left to merge
+
+
+def test_beam_search_finds_the_lambda_sequence_greedy_misses():
+    inst = random_instance(44, views=12)  # best λ sequence: 3 views; greedy from every start: 4
+    assert planners.heuristic(inst, "multistart-greedy", 1.0).n_views == 4
+    assert len(best.beam(inst, 1.0, 12, float("inf"))) == 3
+
+
+def test_time_limit_and_bad_input():
+    import time
+
+    inst = random_instance(3, views=16)
+    t = time.perf_counter()
+    p = methods.plan(inst, "best", 1.0, time_limit=0.5)
+    assert time.perf_counter() - t < 0.5 * 1.1 + 0.3 and p.n_views >= p.lower_bound >= 1
+    from viewplan.errors import InvalidInputError
+    from viewplan.spec import JobSpec
+
+    for bad in ({"time_limit": 0}, {"beam_width": 0}):
+        with pytest.raises(InvalidInputError) as err:
+            JobSpec(method="best", **bad)
+        assert err.value.field == next(iter(bad))

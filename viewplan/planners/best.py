@@ -1,0 +1,173 @@
+"""``best``: a portfolio under one time limit, returning the smallest plan found and a proven bound.
+
+Components, cheapest first, each seeing the deadline:
+
+1. the greedy family (greedy, alternating-λ, textbook greedy);
+2. a beam search over λ sequences (the paper's action space, Λ = {0, 1}) from the best starts;
+3. multistart greedy (NBV(0) from every single-view start);
+4. local search on the best plan: drop redundant views, then replace any two views by one;
+5. the exact solver (:mod:`.exact`), warm-started with the best plan, for the rest of the time.
+
+The bound is the exact solver's (its MILP dual bound, or the LP bound when it cannot finish), and
+never less than 1. ``history`` records (seconds, best views, bound) at every improvement.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from ..coverage import Instance
+from . import exact, greedy
+from .prune import coverage_of, prune
+from .record import RCC_TOLERANCE, Plan, meets
+
+#: Share of the time limit the heuristics may use before the exact solver gets the rest.
+HEURISTIC_SHARE = 0.35
+BEAM_WIDTH = 8
+
+
+class _Best:
+    def __init__(self, t0: float, progress: Callable[[dict], None] | None):
+        self.t0, self.progress = t0, progress
+        self.views: list[int] | None = None
+        self.found_by, self.bound = "", 1
+        self.history: list[list] = []
+
+    def offer(self, views, name: str) -> None:
+        if views and (self.views is None or len(views) < len(self.views)):
+            self.views, self.found_by = list(views), name
+            self._record()
+
+    def bound_at_least(self, bound: int) -> None:
+        if bound > self.bound:
+            self.bound = bound
+            self._record()
+
+    def _record(self) -> None:
+        n = len(self.views) if self.views else None
+        self.history.append([round(time.perf_counter() - self.t0, 4), n, self.bound])
+        if self.progress is not None and n is not None:
+            self.progress({"stage": "planning", "episode": 0, "total": 0, "current_views": n, "best_views": n})
+
+
+def beam(instance: Instance, rcc: float, width: int, deadline: float, lambdas=(0.0, 1.0)) -> list[int] | None:
+    """Breadth-first over λ sequences keeping the ``width`` states of largest covered area per
+    depth (distinct view sets), from the ``width`` single views of largest area; the first state
+    to meet the RCC is a plan with the fewest views any kept sequence reaches."""
+    areas = np.asarray(instance.seen @ instance.mesh.face_areas).ravel()
+    starts = [int(v) for v in np.argsort(-areas, kind="stable")[:width] if areas[v] > 0]
+    layer = []
+    for v in starts:
+        s = instance.state()
+        s.add(v)
+        layer.append(s)
+    while layer and time.perf_counter() < deadline:
+        done = [s for s in layer if meets(s.coverage, rcc)]
+        if done:
+            return list(done[0].chosen)
+        nxt, seen = [], set()
+        for s in layer:
+            for lam in lambdas:
+                view, _ = greedy.nbv(s, lam)
+                if view < 0:
+                    continue
+                key = frozenset(s.chosen) | {view}
+                if key in seen:
+                    continue
+                seen.add(key)
+                nxt.append((s.area + s.gain[view], s, view))
+        nxt.sort(key=lambda t: -t[0])
+        layer = []
+        for _, s, view in nxt[:width]:
+            child = s.copy()
+            child.add(view)
+            layer.append(child)
+    return None
+
+
+def multistart(instance: Instance, rcc: float, deadline: float) -> list[int] | None:
+    best = None
+    for view in np.flatnonzero(np.diff(instance.seen.indptr) > 0):
+        if time.perf_counter() > deadline:
+            break
+        s = instance.state()
+        s.add(int(view))
+        s, _, _ = greedy.run(instance, rcc, lambda k: 0.0, state=s)
+        if meets(s.coverage, rcc) and (best is None or len(s.chosen) < len(best)):
+            best = list(s.chosen)
+    return best
+
+
+def two_for_one(instance: Instance, views: list[int], rcc: float, deadline: float) -> list[int]:
+    """Replace two views of the plan by one candidate while the RCC holds, until no pair can be
+    (each pair priced by one sparse product: the area each candidate adds where only those two
+    views looked)."""
+    views = list(views)
+    areas = instance.mesh.face_areas
+    target = rcc * instance.coverable_area * (1 - RCC_TOLERANCE)
+    improved = True
+    while improved and len(views) > 1 and time.perf_counter() < deadline:
+        improved = False
+        counts = np.asarray(instance.seen[views].sum(axis=0)).ravel()
+        for a in range(len(views)):
+            for b in range(a + 1, len(views)):
+                if time.perf_counter() > deadline:
+                    return views
+                pair = instance.seen[[views[a], views[b]]]
+                drop = counts - np.asarray(pair.sum(axis=0)).ravel()
+                lost = (drop == 0) & (counts > 0)
+                kept_area = float(areas[(drop > 0)].sum())
+                gain = np.asarray(instance.seen @ (areas * lost)).ravel()
+                ok = np.flatnonzero(kept_area + gain >= target)
+                if rcc >= 1.0:  # every lost face must come back: count faces, not area
+                    need = int(lost.sum())
+                    ok = ok[np.asarray(instance.seen[ok] @ lost.astype(np.int64)).ravel() == need] if len(ok) else ok
+                if len(ok):
+                    views = [v for k, v in enumerate(views) if k not in (a, b)] + [int(ok[0])]
+                    improved = True
+                    break
+            if improved:
+                break
+    return views
+
+
+def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_width: int = BEAM_WIDTH,
+              progress: Callable[[dict], None] | None = None) -> Plan:
+    """The smallest plan the portfolio finds within ``time_limit`` seconds, with a proven bound."""
+    t0 = time.perf_counter()
+    deadline = t0 + time_limit
+    heuristic_deadline = t0 + HEURISTIC_SHARE * time_limit
+    best = _Best(t0, progress)
+    for name, step in (("greedy", lambda k: 0.0), ("alternating", greedy.alternating)):
+        s, _, _ = greedy.run(instance, rcc, step)
+        if meets(s.coverage, rcc):
+            best.offer(s.chosen, name)
+    s, _, _ = greedy.run(instance, rcc, lambda k: 0.0, overlap_rule=False)
+    if meets(s.coverage, rcc):
+        best.offer(s.chosen, "textbook-greedy")
+    best.offer(beam(instance, rcc, beam_width, heuristic_deadline), f"beam-{beam_width}")
+    best.offer(multistart(instance, rcc, heuristic_deadline), "multistart-greedy")
+    if best.views:
+        best.offer(prune(instance, best.views, rcc), f"{best.found_by}+prune")
+        best.offer(two_for_one(instance, best.views, rcc, heuristic_deadline), f"{best.found_by}+swap")
+    optimal, lp_bound, stats = False, None, {}
+    remaining = deadline - time.perf_counter()
+    if remaining > 0.05 and best.views:
+        result = exact.solve(instance, rcc, remaining, warm_start=best.views, deadline=deadline)
+        lp_bound, stats = result.lp_bound, result.stats
+        if result.views and meets(coverage_of(instance, result.views), rcc):
+            best.offer(result.views, "exact")
+        best.bound_at_least(min(result.lower_bound, len(best.views)))
+        optimal = result.optimal and len(best.views) <= len(result.views or best.views)
+    n = len(best.views or [])
+    optimal = bool(optimal or (n and best.bound >= n))
+    if optimal:
+        best.bound_at_least(n)
+    return Plan(method="best", views=list(best.views or []), coverage=coverage_of(instance, best.views or []),
+                rcc=rcc, n_candidates=instance.n_views, seconds=time.perf_counter() - t0, optimal=optimal,
+                lower_bound=best.bound, lp_bound=lp_bound, found_by=best.found_by, history=best.history,
+                params={"time_limit": time_limit, "beam_width": beam_width},
+                trace=[f"reductions: {stats}"] if stats else [])
