@@ -52,7 +52,8 @@ def test_two_views_give_way_to_one_that_sees_both():
 def test_beam_search_finds_the_lambda_sequence_greedy_misses():
     inst = random_instance(44, views=12)  # best λ sequence: 3 views; greedy from every start: 4
     assert planners.heuristic(inst, "multistart-greedy", 1.0).n_views == 4
-    assert len(best.beam(inst, 1.0, 12, float("inf"))) == 3
+    assert len(best.beam(inst, 1.0, 8, float("inf"))) == 3  # the default width; 6 is not enough
+    assert len(best.beam(inst, 1.0, 6, float("inf"))) == 4
 
 
 def test_time_limit_and_bad_input():
