@@ -145,7 +145,8 @@ class Client:
                    max_incidence_deg: float | None = None, min_resolution: float | None = None,
                    start: str | None = None, protocol: str | None = None, tour: bool = False, tour_start=None,
                    tour_closed: bool | None = None,
-                   tour_margin: float | None = None, max_flight_length: float | None = None) -> str:
+                   tour_margin: float | None = None, max_flight_length: float | None = None,
+                   beam_width: int | None = None) -> str:
         """Queue a job. ``None`` leaves a field unset: the server's default applies (documented in
         the proto). ``cameras`` is a generator spec (``sphere:N``), a list of dicts (``position``,
         ``forward`` or ``look_at``, optional ``up``, ``yfov_deg``, ``znear``, ``zfar``), or a
@@ -166,7 +167,8 @@ class Client:
                                       ("min_resolution", min_resolution), ("method", method),
                                       ("visibility", visibility), ("start", start), ("protocol", protocol),
                                       ("tour_closed", tour_closed),
-                                      ("tour_margin", tour_margin), ("max_flight_length", max_flight_length))
+                                      ("tour_margin", tour_margin), ("max_flight_length", max_flight_length),
+                                      ("beam_width", beam_width))
                     if v is not None}
         spec = pb.JobSpec(mesh_id=mesh_id, cameras=camera_spec, intrinsics=intr, prune=prune,
                           visibility_only=visibility_only, tour=tour, tour_start=tour_start or (), **optional)

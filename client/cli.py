@@ -13,7 +13,8 @@ from .api import Client, ClientError
 
 PLAN_FIELDS = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_candidates", "seconds", "optimal",
                "lower_bound", "lp_bound", "source", "episodes", "ms_per_episode", "trace", "params", "mesh_hash",
-               "camera_hash", "view_face_counts", "order", "tour_length", "tour_closed", "tour_start", "flights")
+               "camera_hash", "view_face_counts", "order", "tour_length", "tour_closed", "tour_start", "flights",
+               "gap", "found_by", "history")
 
 
 #: Job options: flag -> (create_job keyword, type). Unset flags send nothing: the server's defaults apply.
@@ -24,7 +25,8 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
                "--max-range": ("max_range", float), "--max-incidence": ("max_incidence_deg", float),
                "--min-resolution": ("min_resolution", float), "--start": ("start", str),
                "--protocol": ("protocol", str), "--tour-start": ("tour_start", point),
-               "--tour-margin": ("tour_margin", float), "--max-flight-length": ("max_flight_length", float)}
+               "--tour-margin": ("tour_margin", float), "--max-flight-length": ("max_flight_length", float),
+               "--beam-width": ("beam_width", int)}
 
 
 def camera_option(value: str | None):

@@ -330,3 +330,15 @@ def test_the_service_plans_tours_and_flights(server, mesh_file, tmp_path):
     assert r.returncode == 0, r.stderr
     rows = out.read_text().splitlines()
     assert rows[0].startswith("seq,flight,kind,view") and sum(",view," in row for row in rows[1:]) == res["n_views"]
+
+
+def test_the_service_plans_best_with_its_certificate(server, mesh_file):
+    with vcl.Client(server.address) as c:
+        job = c.create_job(c.upload_mesh(mesh_file), method="best", time_limit=10, beam_width=4, **SMALL)
+        assert c.wait(job)["state"] == "succeeded"
+        res = c.result(job)
+    assert res["method"] == "best" and res["gap"] == res["n_views"] - res["lower_bound"] >= 0
+    assert res["found_by"] and res["history"] and res["params"]["beam_width"] == 4
+    stub = pb_grpc.ViewPlannerStub(__import__("grpc").insecure_channel(server.address))
+    typed = next(iter(stub.GetResult(pb.GetResultRequest(job_id=job)))).result
+    assert typed.lower_bound == res["lower_bound"] and typed.optimal == res["optimal"]
