@@ -122,6 +122,7 @@ class Store:
                              (job_id, *TERMINAL))
             db.execute("COMMIT")
         if cur.rowcount:
+            self.checkpoint_path(job_id).unlink(missing_ok=True)
             self.result_path(job_id).unlink(missing_ok=True)
             self.visibility_path(job_id).unlink(missing_ok=True)
         return bool(cur.rowcount)
@@ -175,7 +176,8 @@ class Store:
         return bool(row and row["cancel"])
 
     def finish(self, job_id: str, state: str, error: str = "", result: dict | None = None) -> None:
-        """End a running job; the result file is in place before the state says so."""
+        """End a running job; the result file is in place before the state says so, and the
+        training checkpoint is gone after."""
         if result is not None:
             atomic_write(self.result_path(job_id), json.dumps(result).encode())
         progress = None
@@ -194,6 +196,7 @@ class Store:
                 db.execute("UPDATE jobs SET state = ?, error = ?, progress = ?, updated = ? "
                            "WHERE id = ? AND state IN (?, ?)",
                            (state, error, json.dumps(progress), time.time(), job_id, RUNNING, QUEUED))
+        self.checkpoint_path(job_id).unlink(missing_ok=True)
 
     def request_cancel(self, job_id: str) -> dict | None:
         """Queued jobs are cancelled at once; running ones are flagged and stop at their next check."""
@@ -233,6 +236,10 @@ class Store:
 
     def result_path(self, job_id: str) -> Path:
         return self.root / "results" / f"{job_id}.json"
+
+    def checkpoint_path(self, job_id: str) -> Path:
+        """Where a training job keeps its latest model, so a re-queued run resumes (not from episode 0)."""
+        return self.root / "results" / f"{job_id}.ckpt.npz"
 
     def visibility_path(self, job_id: str) -> Path:
         return self.root / "results" / f"{job_id}.npz"

@@ -65,7 +65,7 @@ def run_job(data_dir: str, job_id: str) -> None:
         meta = store.get_mesh(job.mesh_id)
         mesh = vm.load(store.mesh_path(job.mesh_id, meta["filename"]), name=meta["filename"])
         spec = job.spec.replace(mesh=mesh, cache_dir=str(store.root / "cache"))
-        result = pipeline.run(spec, reporter)
+        result = pipeline.run(spec, reporter, checkpoint=store.checkpoint_path(job_id))
         vv.save(result.visibility, store.visibility_path(job_id))
         store.finish(job_id, st.SUCCEEDED, result=result.to_dict())
     except Cancelled:

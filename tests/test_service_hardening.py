@@ -184,3 +184,33 @@ def test_bearer_scheme_is_case_insensitive(tmp_path):
             assert err.value.code() == grpc.StatusCode.UNAUTHENTICATED
     finally:
         s.stop()
+
+
+def test_a_restarted_training_goes_on_from_its_checkpoint(tmp_path, mesh_file):
+    data = tmp_path / "data"
+    s = Server(data)
+    with vcl.Client(s.address) as c:
+        job = c.create_job(c.upload_mesh(mesh_file), method="td", episodes=10_000_000, time_limit=600, **SMALL)
+        deadline = time.time() + 90
+        while time.time() < deadline and not (data / "results" / f"{job}.ckpt.npz").exists():
+            time.sleep(0.2)
+        time.sleep(0.5)
+        before = c.status(job)["progress"]["episode"]
+    assert before > 0 and (data / "results" / f"{job}.ckpt.npz").exists()
+    s.stop(signal.SIGKILL)  # a crash: only the checkpoint survives
+    s = Server(data)
+    try:
+        with vcl.Client(s.address) as c:
+            deadline = time.time() + 90
+            first = None
+            for event in c.watch(job, timeout=90):
+                if event["progress"].get("stage") == "planning" and event["progress"]["episode"] > 0:
+                    first = event["progress"]["episode"]
+                    break
+            assert first is not None and first >= before * 0.5 and first > 10, (before, first)
+            c.cancel(job)
+            while c.status(job)["state"] not in ("cancelled", "failed") and time.time() < deadline:
+                time.sleep(0.1)
+        assert not (data / "results" / f"{job}.ckpt.npz").exists()
+    finally:
+        s.stop()

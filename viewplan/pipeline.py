@@ -135,8 +135,9 @@ def agent_options(spec: JobSpec, emit: Progress, keep: dict, total: int) -> dict
 
 
 def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
-         cancel: Callable[[], bool] | None = None) -> Result:
-    """Plan on a computed visibility with the spec's method and options."""
+         cancel: Callable[[], bool] | None = None, checkpoint=None) -> Result:
+    """Plan on a computed visibility with the spec's method and options; agents resume from and
+    save to ``checkpoint`` (a path) when given."""
     from . import methods
 
     emit = _checker(progress, cancel)
@@ -149,6 +150,8 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
 
         total = spec.episodes if spec.episodes is not None else Config.episodes
         options = agent_options(spec, emit, keep, total)
+        if checkpoint is not None:
+            options["checkpoint"] = checkpoint
     emit({"stage": "planning", "episode": 0, "total": total, "current_views": 0, "best_views": 0})
     if name == "best":
         options = {"beam_width": spec.beam_width, "progress": emit}
@@ -157,7 +160,8 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
     return Result(spec, vis, p, keep.get("agent"), tour(spec, vis, p) if spec.wants_tour else None)
 
 
-def run(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bool] | None = None) -> Result:
+def run(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bool] | None = None,
+        checkpoint=None) -> Result:
     """Run one job: visibility (cached), then the plan unless ``spec.visibility_only``.
 
     Parameters
@@ -170,7 +174,7 @@ def run(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bo
     vis = visibility(spec, progress, cancel)
     if spec.visibility_only:
         return Result(spec, vis)
-    result = plan(spec, vis, progress, cancel)
+    result = plan(spec, vis, progress, cancel, checkpoint)
     if spec.plots and result.agent is not None:
         from .report.learning import write_plots
 

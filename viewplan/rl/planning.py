@@ -85,9 +85,12 @@ def policy_plan(agent: Agent, start: str = "rollout") -> tuple[list[int], list[f
 
 def train(instance: Instance, method: str, rcc: float, episodes: int | None = None, seed: int | None = None,
           model=None, progress: bool = False, callback=None, config: Config | None = None,
-          time_limit: float | None = None) -> tuple[Agent, float]:
+          time_limit: float | None = None, checkpoint=None) -> tuple[Agent, float]:
     """Train an agent for ``episodes`` or until ``time_limit`` seconds pass; returns it and the mean
-    milliseconds per episode (``agent.episodes_done`` says how many ran)."""
+    milliseconds per episode (``agent.episodes_done`` says how many ran).
+
+    ``checkpoint`` (a path): resume from it when it holds this agent on this instance, and save
+    the agent there every :data:`CHECKPOINT_S` seconds, so a restarted job goes on where it was."""
     rcc = check_rcc(rcc)
     config = config or Config()
     if episodes is not None:
@@ -97,6 +100,10 @@ def train(instance: Instance, method: str, rcc: float, episodes: int | None = No
     if seed is not None:
         config.seed = int(seed)
     agent = make_agent(instance, method, rcc, config, model)
+    if checkpoint is not None:
+        load_checkpoint(agent, instance, method, checkpoint)
+    resumed = agent.episodes_done
+    saved_at = [time.perf_counter()]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -110,25 +117,61 @@ def train(instance: Instance, method: str, rcc: float, episodes: int | None = No
                 bar.set_postfix(views=a.history[-1], best=len(a.best_views))
         if callback is not None:
             callback(a)
+        if checkpoint is not None and time.perf_counter() - saved_at[0] > CHECKPOINT_S:
+            save_checkpoint(a, instance, method, checkpoint)
+            saved_at[0] = time.perf_counter()
 
     start = time.perf_counter()
-    agent.train(config.episodes, step, None if time_limit is None else start + time_limit)
+    agent.train(config.episodes - resumed, step, None if time_limit is None else start + time_limit)
     elapsed = time.perf_counter() - start
     if bar is not None:
         bar.close()
-    return agent, 1000.0 * elapsed / max(agent.episodes_done, 1)
+    return agent, 1000.0 * elapsed / max(agent.episodes_done - resumed, 1)
+
+
+#: Seconds between training checkpoints.
+CHECKPOINT_S = 3.0
+
+
+def save_checkpoint(agent: Agent, instance: Instance, method: str, path) -> None:
+    """Weights, random state and bookkeeping, written atomically."""
+    meta = {"method": method, "instance": instance_key(instance), "episodes_done": agent.episodes_done,
+            "rng": agent.rng.bit_generator.state, "best_views": agent.best_views, "best_lambdas": agent.best_lambdas}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, theta=agent.net.theta, history=np.asarray(agent.history, dtype=np.int64),
+             meta=np.str_(json.dumps(meta)))
+    tmp.replace(path)
+
+
+def load_checkpoint(agent: Agent, instance: Instance, method: str, path) -> bool:
+    """Restore ``agent`` from ``path`` when it holds the same agent on the same instance."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            theta, history, meta = z["theta"], z["history"], json.loads(str(z["meta"]))
+    except (OSError, ValueError, KeyError):
+        return False
+    if meta["method"] != method or meta["instance"] != instance_key(instance) or theta.shape != agent.net.theta.shape:
+        return False
+    agent.net.theta[:] = theta
+    agent.rng.bit_generator.state = meta["rng"]
+    agent.episodes_done, agent.history = int(meta["episodes_done"]), [int(h) for h in history]
+    agent.best_views, agent.best_lambdas = meta["best_views"], meta["best_lambdas"]
+    return True
 
 
 def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int | None = None,
                     seed: int | None = None, model=None, progress: bool = False,
                     start: str = "rollout", callback=None, config: Config | None = None,
-                    protocol: str = "product", time_limit: float | None = None) -> Plan:
+                    protocol: str = "product", time_limit: float | None = None, checkpoint=None) -> Plan:
     """Train, then return the best of the policy's plan, the best training episode and greedy
     (``protocol='product'``), or the policy's plan from the start of highest value alone
     (``'paper'``); ``params['policy_plan']`` keeps the policy's own views (for the learning plots)."""
     rcc = check_rcc(rcc)
     t0 = time.perf_counter()
-    agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config, time_limit)
+    agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config, time_limit,
+                      checkpoint)
     pviews, plambdas, how = policy_plan(agent, "value" if protocol == "paper" else start)
     candidates = [("policy", pviews, plambdas)]
     g = heuristic(instance, "greedy", rcc)
