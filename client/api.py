@@ -146,7 +146,7 @@ class Client:
                    start: str | None = None, protocol: str | None = None, tour: bool = False, tour_start=None,
                    tour_closed: bool | None = None,
                    tour_margin: float | None = None, max_flight_length: float | None = None,
-                   beam_width: int | None = None) -> str:
+                   beam_width: int | None = None, views_per_face: int | None = None) -> str:
         """Queue a job. ``None`` leaves a field unset: the server's default applies (documented in
         the proto). ``cameras`` is a generator spec (``sphere:N``), a list of dicts (``position``,
         ``forward`` or ``look_at``, optional ``up``, ``yfov_deg``, ``znear``, ``zfar``), or a
@@ -168,7 +168,7 @@ class Client:
                                       ("visibility", visibility), ("start", start), ("protocol", protocol),
                                       ("tour_closed", tour_closed),
                                       ("tour_margin", tour_margin), ("max_flight_length", max_flight_length),
-                                      ("beam_width", beam_width))
+                                      ("beam_width", beam_width), ("views_per_face", views_per_face))
                     if v is not None}
         spec = pb.JobSpec(mesh_id=mesh_id, cameras=camera_spec, intrinsics=intr, prune=prune,
                           visibility_only=visibility_only, tour=tour, tour_start=tour_start or (), **optional)

@@ -26,7 +26,7 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
                "--min-resolution": ("min_resolution", float), "--start": ("start", str),
                "--protocol": ("protocol", str), "--tour-start": ("tour_start", point),
                "--tour-margin": ("tour_margin", float), "--max-flight-length": ("max_flight_length", float),
-               "--beam-width": ("beam_width", int)}
+               "--beam-width": ("beam_width", int), "--views-per-face": ("views_per_face", int)}
 
 
 def camera_option(value: str | None):

@@ -18,7 +18,8 @@ PROTO_PATHS = {"width": "spec.intrinsics.width", "height": "spec.intrinsics.heig
                "yfov_deg": "spec.intrinsics.yfov_deg", "cameras": "spec.cameras", "mesh": "spec.mesh_id"}
 #: Optional scalar fields copied as they are (unset: the JobSpec default).
 _OPTIONAL = ("rcc", "seed", "episodes", "min_pixels", "time_limit", "max_range", "max_incidence_deg",
-             "min_resolution", "tour_closed", "tour_margin", "max_flight_length", "beam_width")
+             "min_resolution", "tour_closed", "tour_margin", "max_flight_length", "beam_width",
+             "views_per_face")
 #: String fields whose empty value means the default.
 _STRINGS = ("method", "visibility", "start", "protocol")
 

@@ -70,3 +70,42 @@ def test_time_limit_and_bad_input():
         with pytest.raises(InvalidInputError) as err:
             JobSpec(method="best", **bad)
         assert err.value.field == next(iter(bad))
+
+
+def brute_force_k(inst, rcc, k):
+    from viewplan.coverage import coverage_k
+
+    for n in range(1, inst.n_views + 1):
+        for views in itertools.combinations(range(inst.n_views), n):
+            if planners.meets(coverage_k(inst, views, k), rcc):
+                return n
+    raise AssertionError("no cover")
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("rcc", [1.0, 0.85])
+def test_two_views_per_face_against_brute_force(seed, rcc):
+    from viewplan.coverage import coverage_k
+
+    inst = random_instance(seed, views=10)
+    opt = brute_force_k(inst, rcc, 2)
+    p = methods.plan(inst, "best", rcc, time_limit=10, views_per_face=2)
+    assert planners.meets(coverage_k(inst, p.views, 2), rcc) and p.coverage == coverage_k(inst, p.views, 2)
+    assert 1 <= p.lower_bound <= opt == p.n_views and p.optimal
+    g = methods.plan(inst, "greedy", rcc, views_per_face=2)
+    assert planners.meets(coverage_k(inst, g.views, 2), rcc) and g.n_views >= opt
+    assert opt >= brute_force(inst, rcc)  # two views per face never need fewer views than one
+
+
+def test_faces_seen_by_fewer_than_k_candidates_need_all_of_them():
+    from viewplan.coverage import coverage_k
+
+    inst = instance_from_quads(4, [[0, 1], [1, 2, 3], [2, 3], [0]])  # quad 1 is seen by views 0 and 1 only
+    p = methods.plan(inst, "exact", 1.0, views_per_face=3)
+    assert sorted(p.views) == [0, 1, 2, 3] and coverage_k(inst, p.views, 3) == pytest.approx(1.0)
+    assert any("fewer than 3" in note for note in p.trace)
+    from viewplan.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError) as err:
+        methods.plan(inst, "td", 1.0, views_per_face=2)
+    assert err.value.field == "views_per_face"

@@ -16,6 +16,8 @@ from .planners.record import Plan, check_rcc
 from .rl.planning import AGENT_CLASSES
 
 AGENTS = tuple(AGENT_CLASSES)
+#: Methods that plan with more than one view per face (``views_per_face``).
+K_METHODS = ("greedy", "exact", "best")
 METHODS = planners.HEURISTICS + ("lambda-greedy:λ", "exact", "best") + AGENTS
 
 
@@ -30,7 +32,8 @@ def parse_method(method: str) -> tuple[str, float | None]:
 
 
 def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limit: float = 60.0,
-         prune_views: bool = False, beam_width: int = 8, progress=None, **agent_options) -> Plan:
+         prune_views: bool = False, beam_width: int = 8, progress=None, views_per_face: int = 1,
+         **agent_options) -> Plan:
     """Plan with any of :data:`METHODS`; ``agent_options`` go to
     :func:`viewplan.rl.planning.plan_with_agent` (episodes, seed, model, start, callback, ...)."""
     name, _ = parse_method(method)
@@ -38,6 +41,15 @@ def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limi
     if instance.coverable_area <= 0:
         raise InvalidInputError("no candidate view sees any face", "cameras")
     start = time.perf_counter()
+    if views_per_face > 1:
+        if name not in K_METHODS:
+            raise InvalidInputError(f"more than one view per face works with {', '.join(K_METHODS)}; the "
+                                    f"paper's boundary term (and so {name}) is for one", "views_per_face")
+        from .planners.multiview import plan_k
+
+        out = plan_k(instance, name, rcc, views_per_face, time_limit)
+        out.seconds = time.perf_counter() - start
+        return out
     if name == "best":
         from .planners.best import plan_best
 

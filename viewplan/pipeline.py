@@ -155,7 +155,8 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
     emit({"stage": "planning", "episode": 0, "total": total, "current_views": 0, "best_views": 0})
     if name == "best":
         options = {"beam_width": spec.beam_width, "progress": emit}
-    p = methods.plan(inst, spec.method, spec.rcc, time_limit=spec.time_limit, prune_views=spec.prune, **options)
+    p = methods.plan(inst, spec.method, spec.rcc, time_limit=spec.time_limit, prune_views=spec.prune,
+                     views_per_face=spec.views_per_face, **options)
     p.mesh_hash, p.camera_hash = vis.mesh.hash, vis.cameras.hash
     return Result(spec, vis, p, keep.get("agent"), tour(spec, vis, p) if spec.wants_tour else None)
 

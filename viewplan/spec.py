@@ -68,6 +68,9 @@ class JobSpec:
     protocol: str = _opt("product", "agents' plan: product (never worse than greedy) or paper (policy alone)")
     model: str | None = _opt(None, "load an agent model (.npz)")
     prune: bool = _opt(False, "drop views whose removal keeps the RCC")
+    #: A face counts once this many selected views see it (photogrammetry: 2); greedy, exact and
+    #: best only. Faces seen by fewer candidates need all of them (the plan's trace counts them).
+    views_per_face: int = _opt(1, "views each face needs (greedy, exact, best)")
     #: ``best``: states kept per depth by its beam search over λ sequences.
     beam_width: int = _opt(8, "beam width of --method best's search over λ sequences")
     #: Order the selected views into a short tour (docs/flights.md); implied by ``tour_start`` and
@@ -114,6 +117,14 @@ class JobSpec:
             raise InvalidInputError(f"must be a positive number of seconds, got {self.time_limit!r}", "time_limit")
         if self.episodes is not None and not (_is_int(self.episodes) and 0 <= self.episodes <= MAX_EPISODES):
             raise InvalidInputError(f"must be an integer in [0, {MAX_EPISODES}], got {self.episodes!r}", "episodes")
+        if not (_is_int(self.views_per_face) and 1 <= self.views_per_face <= 64):
+            raise InvalidInputError(f"must be an integer in [1, 64], got {self.views_per_face!r}", "views_per_face")
+        if self.views_per_face > 1 and not self.visibility_only:
+            from .methods import K_METHODS, parse_method
+
+            if parse_method(self.method)[0] not in K_METHODS:
+                raise InvalidInputError(f"more than one view per face works with {', '.join(K_METHODS)}, not "
+                                        f"{self.method} (the paper's boundary term is for one)", "views_per_face")
         if not (_is_int(self.beam_width) and 1 <= self.beam_width <= 1024):
             raise InvalidInputError(f"must be an integer in [1, 1024], got {self.beam_width!r}", "beam_width")
         if not (_is_int(self.seed) and 0 <= self.seed < 2**63):

@@ -31,9 +31,11 @@ class Reduced:
 
 
 def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_000,
-           deadline: float | None = None) -> Reduced:
+           deadline: float | None = None, k: int = 1) -> Reduced:
     """Merge identical rows, drop implied rows (set cover only) and dominated views; past
-    ``deadline`` (``time.perf_counter()``) the dominance rounds stop (what they found stays valid)."""
+    ``deadline`` (``time.perf_counter()``) the dominance rounds stop (what they found stays valid).
+    With ``k`` > 1 views per face neither dominance holds (a dominated view may be needed to reach k),
+    so only identical rows merge."""
     mesh = instance.mesh
     faces = np.flatnonzero(instance.coverable)
     cols = instance.seen_csc[:, faces].T.tocsr()  # (F_U, V) views seeing each face
@@ -45,7 +47,7 @@ def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_00
     weights = np.bincount(inverse, mesh.face_areas[faces], minlength=len(first))
     stats["distinct_rows"] = rows.shape[0]
     views = np.arange(instance.n_views)
-    for _ in range(3):  # each reduction can enable the other; a few rounds reach a fixed point in practice
+    for _ in range(3 if k == 1 else 0):  # each reduction can enable the other; a few rounds reach a fixed point
         if deadline is not None and time.perf_counter() > deadline:
             stats["dominance"] = "stopped at the time limit"
             break
@@ -107,17 +109,19 @@ class ExactResult:
 
 
 def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: list[int] | None = None,
-          threads: int | None = None, deadline: float | None = None) -> ExactResult:
+          threads: int | None = None, deadline: float | None = None, k: int = 1) -> ExactResult:
     """Minimum views reaching the RCC; the best plan found, its proven lower bound, the LP bound.
 
     The reductions and the solver together keep ``time_limit`` (or ``deadline``, a
-    ``time.perf_counter()`` value, when given)."""
+    ``time.perf_counter()`` value, when given). ``k``: views each face needs (capped at the views
+    that see it, :func:`viewplan.coverage.requirement`)."""
     import highspy
 
     deadline = deadline if deadline is not None else time.perf_counter() + time_limit
     full = rcc >= 1.0
-    red = reduce(instance, full, deadline=time.perf_counter() + 0.3 * max(0.0, deadline - time.perf_counter()))
+    red = reduce(instance, full, deadline=time.perf_counter() + 0.3 * max(0.0, deadline - time.perf_counter()), k=k)
     r, v = red.rows.shape
+    need = np.minimum(k, np.diff(red.rows.indptr)).astype(np.float64)  # per face class
     target = rcc * float(red.weights.sum())
 
     h = _quiet_highs(highspy)
@@ -136,12 +140,12 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     inf = highspy.kHighsInf
     if full:
         ncol, a = v, red.rows.astype(np.float64).tocsr()
-        row_lower, row_upper = np.ones(r), np.full(r, inf)
+        row_lower, row_upper = need, np.full(r, inf)
         cost, upper = np.ones(v), np.ones(v)
     else:
-        # columns: x (v views) then y (r face classes); rows: y_r - sum x <= 0, then sum a y >= target
+        # columns: x (v views) then y (r face classes); rows: need_r y_r - sum x <= 0, then sum a y >= target
         ncol = v + r
-        cover = sp.hstack([-red.rows.astype(np.float64), sp.identity(r, format="csr")]).tocsr()
+        cover = sp.hstack([-red.rows.astype(np.float64), sp.diags(need, format="csr")]).tocsr()
         area_row = sp.csr_matrix(np.concatenate([np.zeros(v), red.weights])[None, :])
         a = sp.vstack([cover, area_row]).tocsr()
         row_lower = np.concatenate([np.full(r, -inf), [target * (1 - 1e-9)]])
@@ -157,7 +161,10 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     h.run()
     lp_bound = float(h.getInfo().objective_function_value)
 
-    h.changeColsIntegrality(v, np.arange(v, dtype=np.int32), np.full(v, highspy.HighsVarType.kInteger))
+    # y_r may stay continuous for one view per face (y_r <= sum x, an integer); not for k, where
+    # y_r = 1/k would credit a face seen once
+    n_int = v if (full or k == 1) else ncol
+    h.changeColsIntegrality(n_int, np.arange(n_int, dtype=np.int32), np.full(n_int, highspy.HighsVarType.kInteger))
     h.setOptionValue("time_limit", max(0.05, deadline - time.perf_counter()))  # the LP took its share
     position = {int(view): k for k, view in enumerate(red.views)}
     if warm_start:
@@ -165,7 +172,7 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
         for view in _remap_warm_start(instance, red, warm_start, position):
             x0[position[view]] = 1.0
         if not full:
-            x0[v:] = (red.rows.astype(np.float64) @ x0[:v] > 0).astype(float)
+            x0[v:] = (red.rows.astype(np.float64) @ x0[:v] >= need).astype(float)
         sol = highspy.HighsSolution()
         sol.col_value = x0
         sol.value_valid = True
