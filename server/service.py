@@ -23,6 +23,13 @@ CHUNK = 1 << 20  # 1 MiB, the most a chunk may carry either way
 WATCH_POLL_S = 0.3
 
 
+def _page(list_rows, request) -> tuple[list[dict], str]:
+    """One page of a list RPC and the token of the next ("" after the last)."""
+    n = convert.page_size(request.page_size)
+    rows = list_rows(convert.after_token(request.page_token), n + 1)
+    return rows[:n], convert.page_token(rows[n - 1]) if len(rows) > n else ""
+
+
 class Slots:
     """At most ``n`` holders at once; one more is refused at once (RESOURCE_EXHAUSTED)."""
 
@@ -128,12 +135,8 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
 
     @mapped
     def ListJobs(self, request, context):
-        n = convert.page_size(request.page_size)
-        jobs = self.store.list_jobs(convert.after_token(request.page_token), n + 1)
-        more = len(jobs) > n
-        jobs = jobs[:n]
-        return pb.ListJobsResponse(jobs=[convert.job_to_proto(j, summary=True) for j in jobs],
-                                   next_page_token=convert.page_token(jobs[-1]) if more else "")
+        jobs, token = _page(self.store.list_jobs, request)
+        return pb.ListJobsResponse(jobs=[convert.job_to_proto(j, summary=True) for j in jobs], next_page_token=token)
 
     @mapped
     def DeleteJob(self, request, context):
@@ -144,12 +147,8 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
 
     @mapped
     def ListMeshes(self, request, context):
-        n = convert.page_size(request.page_size)
-        meshes = self.store.list_meshes(convert.after_token(request.page_token), n + 1)
-        more = len(meshes) > n
-        meshes = meshes[:n]
-        return pb.ListMeshesResponse(meshes=[convert.mesh_to_proto(m) for m in meshes],
-                                     next_page_token=convert.page_token(meshes[-1]) if more else "")
+        meshes, token = _page(self.store.list_meshes, request)
+        return pb.ListMeshesResponse(meshes=[convert.mesh_to_proto(m) for m in meshes], next_page_token=token)
 
     @mapped
     def DeleteMesh(self, request, context):

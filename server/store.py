@@ -106,13 +106,13 @@ class Store:
 
     def list_jobs(self, after: tuple | None = None, limit: int = -1) -> list[dict]:
         """Jobs oldest first; ``after`` = (created, id) of the last job of the previous page."""
+        return [_job(r) for r in self._page("jobs", after, limit)]
+
+    def _page(self, table: str, after: tuple | None, limit: int) -> list:
+        """Rows of ``table`` ordered by (created, id), after the key ``after``."""
+        where, args = ("WHERE (created, id) > (?, ?) ", after) if after is not None else ("", ())
         with self._connect() as db:
-            if after is None:
-                rows = db.execute("SELECT * FROM jobs ORDER BY created, id LIMIT ?", (limit,))
-            else:
-                rows = db.execute("SELECT * FROM jobs WHERE (created, id) > (?, ?) ORDER BY created, id LIMIT ?",
-                                  (*after, limit))
-            return [_job(r) for r in rows]
+            return db.execute(f"SELECT * FROM {table} {where}ORDER BY created, id LIMIT ?", (*args, limit)).fetchall()
 
     def delete_job(self, job_id: str) -> bool:
         """Remove a finished job and its files; False when it is queued or running (or unknown)."""
@@ -128,13 +128,7 @@ class Store:
         return bool(cur.rowcount)
 
     def list_meshes(self, after: tuple | None = None, limit: int = -1) -> list[dict]:
-        with self._connect() as db:
-            if after is None:
-                rows = db.execute("SELECT * FROM meshes ORDER BY created, id LIMIT ?", (limit,))
-            else:
-                rows = db.execute("SELECT * FROM meshes WHERE (created, id) > (?, ?) ORDER BY created, id LIMIT ?",
-                                  (*after, limit))
-            return [dict(r) for r in rows]
+        return [dict(r) for r in self._page("meshes", after, limit)]
 
     def delete_mesh(self, mesh_id: str) -> str:
         """``deleted`` | ``missing`` | ``in use`` (a queued or running job names it)."""

@@ -36,3 +36,16 @@ def random_instance(seed: int, views: int = 10) -> cov.Instance:
         d = rng.normal(size=3)
         seen[v] = m.face_centers @ (d / np.linalg.norm(d)) > rng.uniform(-0.1, 0.5)
     return cov.Instance(m, sp.csr_matrix(seen))
+
+
+def brute_force(instance: cov.Instance, rcc: float, k: int = 1) -> int:
+    """The fewest views whose union meets the RCC with k views per face, trying every subset by size."""
+    import itertools
+
+    from viewplan.planners.record import meets
+
+    for n in range(1, instance.n_views + 1):
+        for views in itertools.combinations(range(instance.n_views), n):
+            if meets(cov.coverage_k(instance, views, k), rcc):
+                return n
+    raise AssertionError("no subset meets the RCC")

@@ -1,23 +1,13 @@
 """``--method best``: its bound against brute-force optima, never worse than its parts, local search,
 the time limit."""
 
-import itertools
 
 import pytest
 
 from viewplan import methods, planners
 from viewplan.planners import best
 
-from .helpers import instance_from_quads, random_instance
-
-
-def brute_force(inst, rcc):
-    """The fewest views meeting the RCC, by trying every subset in order of size."""
-    for k in range(1, inst.n_views + 1):
-        for views in itertools.combinations(range(inst.n_views), k):
-            if planners.meets(planners.coverage_of(inst, views), rcc):
-                return k
-    raise AssertionError("no cover")
+from .helpers import brute_force, instance_from_quads, random_instance
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -72,23 +62,13 @@ def test_time_limit_and_bad_input():
         assert err.value.field == next(iter(bad))
 
 
-def brute_force_k(inst, rcc, k):
-    from viewplan.coverage import coverage_k
-
-    for n in range(1, inst.n_views + 1):
-        for views in itertools.combinations(range(inst.n_views), n):
-            if planners.meets(coverage_k(inst, views, k), rcc):
-                return n
-    raise AssertionError("no cover")
-
-
 @pytest.mark.parametrize("seed", range(5))
 @pytest.mark.parametrize("rcc", [1.0, 0.85])
 def test_two_views_per_face_against_brute_force(seed, rcc):
     from viewplan.coverage import coverage_k
 
     inst = random_instance(seed, views=10)
-    opt = brute_force_k(inst, rcc, 2)
+    opt = brute_force(inst, rcc, 2)
     p = methods.plan(inst, "best", rcc, time_limit=10, views_per_face=2)
     assert planners.meets(coverage_k(inst, p.views, 2), rcc) and p.coverage == coverage_k(inst, p.views, 2)
     assert 1 <= p.lower_bound <= opt == p.n_views and p.optimal

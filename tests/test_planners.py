@@ -1,6 +1,5 @@
 """Planners against brute force and hand-built instances."""
 
-import itertools
 
 import numpy as np
 import pytest
@@ -9,15 +8,7 @@ from viewplan import methods, planners
 from viewplan.errors import InvalidInputError
 from viewplan.planners import coverage_of, greedy
 
-from .helpers import instance_from_quads, random_instance
-
-
-def brute_force(instance, rcc):
-    for k in range(1, instance.n_views + 1):
-        for combo in itertools.combinations(range(instance.n_views), k):
-            if planners.meets(coverage_of(instance, combo), rcc):
-                return k
-    raise AssertionError("unreachable")
+from .helpers import brute_force, instance_from_quads, random_instance
 
 
 @pytest.mark.parametrize("seed", range(6))
