@@ -35,12 +35,13 @@ def main() -> int:
     p.add_argument("--time-limit", type=float, default=60.0)
     p.add_argument("--rccs", type=float, nargs="+", default=[1.0, 0.99])
     p.add_argument("--shard", default="0/1", help="K/N: run every N-th mesh from the K-th (table after all)")
+    p.add_argument("--table-only", action="store_true", help="write the table of the runs done so far, run nothing")
     args = p.parse_args()
     k, n = (int(x) for x in args.shard.split("/"))
     meshes = sorted(Path(args.folder).glob("*.ply"), key=lambda f: f.stat().st_size)
     runs = Path(args.out) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
-    for mesh in meshes[k::n]:
+    for mesh in [] if args.table_only else meshes[k::n]:
         for rcc in args.rccs:
             run(mesh, "greedy", rcc, args.time_limit, runs)
             run(mesh, "best", rcc, args.time_limit, runs)
@@ -48,9 +49,10 @@ def main() -> int:
     if n > 1 and k != 0:
         return 0
     missing = [m for m in meshes for r in args.rccs if not (runs / f"{m.stem}_best_{r}.json").exists()]
-    if missing:
+    if missing and not args.table_only:
         print(f"table waits for {len(missing)} runs", flush=True)
         return 0
+    meshes = [m for m in meshes if all((runs / f"{m.stem}_best_{r}.json").exists() for r in args.rccs)]
     lines = ["| mesh | RCC | greedy | best | bound | gap | optimal | seconds | found by |", "|---" * 9 + "|"]
     within, optimal = {r: 0 for r in args.rccs}, {r: 0 for r in args.rccs}
     for mesh in meshes:
@@ -61,7 +63,8 @@ def main() -> int:
             optimal[rcc] += bool(b["optimal"])
             lines.append(f"| {mesh.stem} | {rcc} | {g['n_views']} | {b['n_views']} | {b['lower_bound']} | {b['gap']} | "
                          f"{'yes' if b['optimal'] else 'no'} | {b['seconds']:.1f} | {b['found_by']} |")
-    summary = [f"RCC {r}: within 1 view of the bound on {within[r]} of {len(meshes)} meshes, proven optimal on "
+    summary = [f"{len(meshes)} meshes done (smallest files first)."]
+    summary += [f"RCC {r}: within 1 view of the bound on {within[r]} of {len(meshes)} meshes, proven optimal on "
                f"{optimal[r]}." for r in args.rccs]
     (Path(args.out) / "best.md").write_text(
         "# `--method best` on every shared mesh\n\n"
