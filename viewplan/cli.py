@@ -107,6 +107,16 @@ def mesh_label(spec: JobSpec) -> str:
     return getattr(spec.mesh, "name", None) or Path(str(spec.mesh)).stem
 
 
+def executor_for(address: str | None):
+    """The executor of ``--ray ADDRESS|auto`` (the ``ray`` extra registers it), or None."""
+    if address is None:
+        return None
+    found = [e for e in entry_points(group="viewplan.executors") if e.name == "ray"]
+    if not found:
+        raise InvalidInputError("needs the ray extra: pip install 'viewplan[ray]'", "ray")
+    return found[0].load()(address)
+
+
 def cmd_visibility(args) -> int:
     from . import mesh as vm
     from . import pipeline
@@ -117,7 +127,15 @@ def cmd_visibility(args) -> int:
     info = mesh.summary()
     print(f"{mesh.name}: {info['faces']} faces ({info['degenerate_faces']} degenerate, never counted), "
           f"{info['border_edges']} border and {info['non_manifold_edges']} non-manifold edges")
-    vis = run_spec(spec.replace(mesh=mesh)).visibility
+    executor = executor_for(args.ray)
+    if executor is None:
+        vis = run_spec(spec.replace(mesh=mesh)).visibility
+    else:
+        bars = Bars(mesh.name)
+        try:
+            vis = pipeline.visibility(spec.replace(mesh=mesh), bars, executor=executor)
+        finally:
+            bars.close()
     vv.save(vis, args.out)
     s = pipeline.coverage_summary(vis)
     print(f"{vis.mesh.name}: {s['faces']} faces, {s['views']} views ({vis.settings.mode} visibility), "
@@ -171,6 +189,16 @@ def cmd_train(args) -> int:
     print(f"{spec.method}: {result['episodes']} episodes, {result['ms_per_episode']:.2f} ms/episode, "
           f"best episode {result['best_views']} views -> {args.out}")
     return 0
+
+
+def cmd_batch(args) -> int:
+    from . import batch
+
+    base = spec_from_args(args, mesh=None)
+    rows = batch.run(args.source, args.out, base, args.rccs, args.methods, args.seeds, executor_for(args.ray))
+    failed = [r for r in rows if r["error"]]
+    print(f"batch: {len(rows)} jobs, {len(failed)} failed -> {Path(args.out) / 'summary.md'}")
+    return 1 if failed else 0
 
 
 def cmd_demo(args) -> int:
@@ -258,7 +286,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("mesh")
     add_spec_options(p, VISIBILITY_OPTIONS)
     p.add_argument("--out", required=True, help="output .npz (docs/formats.md)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS", help="render in shards on a Ray cluster (or auto)")
     p.set_defaults(func=cmd_visibility)
+
+    p = sub.add_parser("batch", help="one job spec over many meshes and a grid of RCCs, methods, seeds")
+    p.add_argument("source", help="a mesh folder or file, or a job spec .json (JobSpec fields; mesh: a folder)")
+    p.add_argument("--out", required=True, help="folder: jobs/KEY.json per job, summary.csv, summary.md")
+    add_spec_options(p, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit", "episodes", "seed"))
+    p.add_argument("--rccs", type=float, nargs="*", default=[], help="grid of RCCs (default: --rcc)")
+    p.add_argument("--methods", nargs="*", default=[], help="grid of methods (default: --method)")
+    p.add_argument("--seeds", type=int, nargs="*", default=[], help="grid of seeds (default: --seed)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS", help="run the jobs as tasks on a Ray cluster (or auto)")
+    p.set_defaults(func=cmd_batch)
 
     p = sub.add_parser("plan", help="plan views")
     p.add_argument("input", help="mesh file or visibility .npz")

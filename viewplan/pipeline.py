@@ -106,9 +106,10 @@ def cameras_for(spec: JobSpec, mesh: vm.Mesh) -> vc.Cameras:
     return vc.generate(str(cams), mesh, spec.width, spec.height, spec.yfov_deg)
 
 
-def visibility(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bool] | None = None
-               ) -> vv.Visibility:
-    """The spec's visibility matrix: read from a ``.npz``, or rendered (and cached on disk)."""
+def visibility(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bool] | None = None,
+               executor=None) -> vv.Visibility:
+    """The spec's visibility matrix: read from a ``.npz``, or rendered (and cached on disk); with an
+    ``executor`` (:func:`viewplan.visibility.compute`) the cameras are rendered in shards elsewhere."""
     emit = _checker(progress, cancel)
     if isinstance(spec.mesh, (str, Path)) and Path(spec.mesh).suffix.lower() == ".npz":
         return vv.load(spec.mesh)
@@ -116,7 +117,7 @@ def visibility(spec: JobSpec, progress: Progress | None = None, cancel: Callable
     cams = cameras_for(spec, mesh)
     emit({"stage": "visibility", "done": 0, "total": len(cams)})
     cache = Path(spec.cache_dir) if spec.cache_dir else None
-    return vv.cached(mesh, cams, spec.settings(), cache, jobs=spec.jobs,
+    return vv.cached(mesh, cams, spec.settings(), cache, jobs=spec.jobs, executor=executor,
                      progress=lambda done, total: emit({"stage": "visibility", "done": done, "total": total}))
 
 

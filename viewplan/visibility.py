@@ -115,7 +115,7 @@ def resolve_jobs(jobs: int | None, n_views: int) -> int:
 
 
 def compute(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
-            progress: Callable[[int, int], None] | None = None, jobs: int | None = 1) -> Visibility:
+            progress: Callable[[int, int], None] | None = None, jobs: int | None = 1, executor=None) -> Visibility:
     """Render every view and collect which faces it sees.
 
     Parameters
@@ -126,10 +126,15 @@ def compute(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
     jobs : int or None
         Rendering processes, one GL context each (``None``: all cores). Rows are merged in camera
         order, so the result is identical for any value.
+    executor : object, optional
+        Renders chunks of cameras elsewhere instead (``viewplan_ray.RayExecutor``: a Ray cluster):
+        ``executor.map(fn, args_list)`` yields ``(index, fn(*args))`` as tasks finish.
     """
     n = len(cameras)
     jobs = resolve_jobs(jobs, n)
-    if jobs == 1:
+    if executor is not None:
+        rows = _render_sharded(mesh, cameras, settings, executor, progress)
+    elif jobs == 1:
         rows = _render_rows(mesh, cameras, settings, 0, n, progress)
     else:
         rows = _render_parallel(mesh, cameras, settings, jobs, progress)
@@ -160,6 +165,25 @@ def _render_rows(mesh, cameras, settings, start, stop, progress=None) -> list[tu
             if progress is not None:
                 progress(i - start + 1, stop - start)
     return rows
+
+
+def render_chunk(mesh, cameras, settings, start: int, stop: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Rows (faces, pixel counts) of cameras ``start:stop``: one task of a sharded render."""
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    return _render_rows(mesh, cameras, settings, start, stop)
+
+
+def _render_sharded(mesh, cameras, settings, executor, progress):
+    n = len(cameras)
+    size = max(8, -(-n // 16))
+    bounds = [(a, min(a + size, n)) for a in range(0, n, size)]
+    parts, done = {}, 0
+    for k, rows in executor.map(render_chunk, [(mesh, cameras, settings, a, b) for a, b in bounds]):
+        parts[k] = rows
+        done += len(rows)
+        if progress is not None:
+            progress(done, n)
+    return [row for k in range(len(bounds)) for row in parts[k]]
 
 
 _WORKER: dict = {}
@@ -254,7 +278,7 @@ def default_cache_dir() -> Path:
 
 
 def cached(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
-           cache_dir: Path | None = None, progress=None, jobs: int | None = 1) -> Visibility:
+           cache_dir: Path | None = None, progress=None, jobs: int | None = 1, executor=None) -> Visibility:
     """:func:`compute`, memoised on disk by mesh hash + camera hash + settings."""
     path = Path(cache_dir or default_cache_dir()) / "visibility" / f"{cache_key(mesh, cameras, settings)}.npz"
     if path.is_file():
@@ -262,7 +286,7 @@ def cached(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
             return load(path)
         except InvalidInputError:
             path.unlink(missing_ok=True)  # a damaged cache entry is recomputed, never served
-    vis = compute(mesh, cameras, settings, progress, jobs)
+    vis = compute(mesh, cameras, settings, progress, jobs, executor)
     save(vis, path)
     return vis
 
