@@ -41,6 +41,9 @@ class _Best:
             self.views, self.found_by = list(views), name
             self._record()
 
+    def proven(self) -> bool:
+        return bool(self.views) and len(self.views) <= self.bound
+
     def bound_at_least(self, bound: int) -> None:
         if bound > self.bound:
             self.bound = bound
@@ -148,14 +151,19 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
     s, _, _ = greedy.run(instance, rcc, lambda k: 0.0, overlap_rule=False)
     if meets(s.coverage, rcc):
         best.offer(s.chosen, "textbook-greedy")
-    best.offer(beam(instance, rcc, beam_width, heuristic_deadline), f"beam-{beam_width}")
-    best.offer(multistart(instance, rcc, heuristic_deadline), "multistart-greedy")
-    if best.views:
-        best.offer(prune(instance, best.views, rcc), f"{best.found_by}+prune")
-        best.offer(two_for_one(instance, best.views, rcc, heuristic_deadline), f"{best.found_by}+swap")
+    steps = [(f"beam-{beam_width}", lambda: beam(instance, rcc, beam_width, heuristic_deadline)),
+             ("multistart-greedy", lambda: multistart(instance, rcc, heuristic_deadline)),
+             ("+prune", lambda: prune(instance, best.views, rcc)),
+             ("+swap", lambda: two_for_one(instance, best.views, rcc, heuristic_deadline))]
+    for name, step in steps:
+        if best.proven():  # one view always is a proven optimum: nothing can beat it
+            break
+        if name.startswith("+") and not best.views:
+            continue
+        best.offer(step(), best.found_by + name if name.startswith("+") else name)
     optimal, lp_bound, stats = False, None, {}
     remaining = deadline - time.perf_counter()
-    if remaining > 0.05 and best.views:
+    if remaining > 0.05 and best.views and not best.proven():
         result = exact.solve(instance, rcc, remaining, warm_start=best.views, deadline=deadline)
         lp_bound, stats = result.lp_bound, result.stats
         if result.views and meets(coverage_of(instance, result.views), rcc):
