@@ -81,7 +81,7 @@ class Bars:
             unit = "view" if stage == "visibility" else "ep"
             desc = f"rendering {self.name}" if stage == "visibility" else "planning"
             self.bar, self.stage = progress_bar(desc, total, unit), stage
-        if "best_views" in event and event.get("episode"):
+        if event.get("best_views") and (event.get("episode") or not event.get("total")):  # agents, or best
             self.bar.set_postfix(views=event["current_views"], best=event["best_views"], refresh=False)
         self.bar.update(done - self.bar.n)
 
