@@ -92,8 +92,10 @@ def beam(instance: Instance, rcc: float, width: int, deadline: float, lambdas=(0
 
 
 def multistart(instance: Instance, rcc: float, deadline: float) -> list[int] | None:
+    """NBV(0) from single-view starts, largest area first (the deadline may cut the list short)."""
     best = None
-    for view in np.flatnonzero(np.diff(instance.seen.indptr) > 0):
+    areas = np.asarray(instance.seen @ instance.mesh.face_areas).ravel()
+    for view in np.argsort(-areas, kind="stable")[: int((areas > 0).sum())]:
         if time.perf_counter() > deadline:
             break
         s = instance.state()
