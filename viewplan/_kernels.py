@@ -134,3 +134,37 @@ def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, edge
             overlap[v] += 1
             fresh[v] -= 1
     return d_cover
+
+
+@njit(cache=True)
+def _is_subset(indptr, indices, a, b):
+    """Whether sorted row a is a subset of sorted row b."""
+    i, j, ea, eb = indptr[a], indptr[b], indptr[a + 1], indptr[b + 1]
+    if ea - i > eb - j:
+        return False
+    while i < ea:
+        while j < eb and indices[j] < indices[i]:
+            j += 1
+        if j == eb or indices[j] != indices[i]:
+            return False
+        i += 1
+        j += 1
+    return True
+
+
+@njit(cache=True)
+def strict_supersets(ef_indptr, ef_faces, face_row, indptr, indices):
+    """(R,) bool: rows that strictly contain the row of a face sharing an edge with one of theirs
+    (``face_row``: each face's row, -1 for faces that are not rows)."""
+    out = np.zeros(len(indptr) - 1, dtype=np.bool_)
+    for e in range(len(ef_indptr) - 1):
+        for p in range(ef_indptr[e], ef_indptr[e + 1]):
+            for q in range(p + 1, ef_indptr[e + 1]):
+                a, b = face_row[ef_faces[p]], face_row[ef_faces[q]]
+                if a < 0 or b < 0 or a == b:
+                    continue
+                if _is_subset(indptr, indices, a, b):
+                    out[b] = True
+                elif _is_subset(indptr, indices, b, a):
+                    out[a] = True
+    return out

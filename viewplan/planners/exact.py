@@ -46,6 +46,10 @@ def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_00
     rows = cols[first]
     weights = np.bincount(inverse, mesh.face_areas[faces], minlength=len(first))
     stats["distinct_rows"] = rows.shape[0]
+    if full_cover and k == 1:  # neighbouring faces have nearly equal view sets: cheap implied rows first
+        keep = ~_neighbour_implied(instance, faces, inverse, rows)
+        rows, weights = rows[keep], weights[keep]
+        stats["rows_after_neighbours"] = rows.shape[0]
     views = np.arange(instance.n_views)
     for _ in range(3 if k == 1 else 0):  # each reduction can enable the other; a few rounds reach a fixed point
         if deadline is not None and time.perf_counter() > deadline:
@@ -61,6 +65,17 @@ def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_00
             break
     stats.update(rows=rows.shape[0], kept_views=len(views))
     return Reduced(rows, weights, views, stats)
+
+
+def _neighbour_implied(instance: Instance, faces: np.ndarray, inverse: np.ndarray, rows: sp.csr_matrix) -> np.ndarray:
+    """(R,) rows whose view set strictly contains the set of a face next to one of their faces
+    (sharing an edge): implied at RCC 1, found in one pass over the mesh's edges."""
+    from .._kernels import strict_supersets
+
+    pos = np.full(instance.mesh.n_faces, -1, dtype=np.int64)
+    pos[faces] = inverse
+    ef_indptr, ef_faces = instance.edge_faces
+    return strict_supersets(ef_indptr, ef_faces, pos, rows.indptr.astype(np.int64), rows.indices.astype(np.int64))
 
 
 def _subset_pairs(sets: sp.csr_matrix, chunk: int = 1024, deadline: float | None = None):
