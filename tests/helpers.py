@@ -42,10 +42,10 @@ def brute_force(instance: cov.Instance, rcc: float, k: int = 1) -> int:
     """The fewest views whose union meets the RCC with k views per face, trying every subset by size."""
     import itertools
 
-    from viewplan.planners.record import meets
+    from viewplan.planners import coverage_of, meets
 
     for n in range(1, instance.n_views + 1):
         for views in itertools.combinations(range(instance.n_views), n):
-            if meets(cov.coverage_k(instance, views, k), rcc):
+            if meets(coverage_of(instance, views, k), rcc):
                 return n
     raise AssertionError("no subset meets the RCC")

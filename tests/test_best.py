@@ -5,7 +5,7 @@ the time limit."""
 import pytest
 
 from viewplan import methods, planners
-from viewplan.planners import best
+from viewplan.planners import best, coverage_of
 
 from .helpers import brute_force, instance_from_quads, random_instance
 
@@ -65,24 +65,20 @@ def test_time_limit_and_bad_input():
 @pytest.mark.parametrize("seed", range(5))
 @pytest.mark.parametrize("rcc", [1.0, 0.85])
 def test_two_views_per_face_against_brute_force(seed, rcc):
-    from viewplan.coverage import coverage_k
-
     inst = random_instance(seed, views=10)
     opt = brute_force(inst, rcc, 2)
     p = methods.plan(inst, "best", rcc, time_limit=10, views_per_face=2)
-    assert planners.meets(coverage_k(inst, p.views, 2), rcc) and p.coverage == coverage_k(inst, p.views, 2)
+    assert planners.meets(coverage_of(inst, p.views, 2), rcc) and p.coverage == coverage_of(inst, p.views, 2)
     assert 1 <= p.lower_bound <= opt == p.n_views and p.optimal
     g = methods.plan(inst, "greedy", rcc, views_per_face=2)
-    assert planners.meets(coverage_k(inst, g.views, 2), rcc) and g.n_views >= opt
+    assert planners.meets(coverage_of(inst, g.views, 2), rcc) and g.n_views >= opt
     assert opt >= brute_force(inst, rcc)  # two views per face never need fewer views than one
 
 
 def test_faces_seen_by_fewer_than_k_candidates_need_all_of_them():
-    from viewplan.coverage import coverage_k
-
     inst = instance_from_quads(4, [[0, 1], [1, 2, 3], [2, 3], [0]])  # quad 1 is seen by views 0 and 1 only
     p = methods.plan(inst, "exact", 1.0, views_per_face=3)
-    assert sorted(p.views) == [0, 1, 2, 3] and coverage_k(inst, p.views, 3) == pytest.approx(1.0)
+    assert sorted(p.views) == [0, 1, 2, 3] and coverage_of(inst, p.views, 3) == pytest.approx(1.0)
     assert any("fewer than 3" in note for note in p.trace)
     from viewplan.errors import InvalidInputError
 

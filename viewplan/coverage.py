@@ -29,18 +29,6 @@ def requirement(instance: Instance, k: int) -> np.ndarray:
     return np.minimum(k, np.diff(instance.seen_csc.indptr))
 
 
-def coverage_k(instance: Instance, views, k: int) -> float:
-    """Relative coverage with k views per face: area of the faces seen by their requirement of the
-    given views, over the coverable area."""
-    views = list(views)
-    if not views:
-        return 0.0
-    counts = np.asarray(instance.seen[views].sum(axis=0)).ravel()
-    need = requirement(instance, k)
-    done = (counts >= need) & (need > 0)
-    return float(instance.mesh.face_areas[done].sum()) / instance.coverable_area
-
-
 def on_boundary(covered_count: np.ndarray, face_count: np.ndarray) -> np.ndarray:
     """(E,) bool boundary indicator from covered and total incident-face counts."""
     return (covered_count > 0) & ((covered_count < face_count) | (face_count == 1))

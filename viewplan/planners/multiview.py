@@ -12,7 +12,8 @@ import time
 
 import numpy as np
 
-from ..coverage import Instance, coverage_k, requirement
+from ..coverage import Instance, requirement
+from .prune import coverage_from_counts, coverage_of, prune
 from .record import Plan, meets
 
 
@@ -23,7 +24,7 @@ def greedy_k(instance: Instance, rcc: float, k: int, deadline: float | None = No
     counts = np.zeros(instance.mesh.n_faces, dtype=np.int64)
     chosen: list[int] = []
     taken = np.zeros(instance.n_views, dtype=bool)
-    while not meets(coverage_k(instance, chosen, k), rcc):
+    while not meets(coverage_from_counts(instance, counts, need), rcc):
         if deadline is not None and time.perf_counter() > deadline and chosen:
             break
         gain = np.asarray(instance.seen @ (areas * (counts < need))).ravel()
@@ -35,16 +36,6 @@ def greedy_k(instance: Instance, rcc: float, k: int, deadline: float | None = No
         taken[view] = True
         counts[instance.seen.indices[instance.seen.indptr[view]:instance.seen.indptr[view + 1]]] += 1
     return chosen
-
-
-def prune_k(instance: Instance, views: list[int], rcc: float, k: int) -> list[int]:
-    """Drop, latest first, each view whose removal keeps the RCC with k views per face."""
-    kept = list(views)
-    for view in reversed(views):
-        trial = [v for v in kept if v != view]
-        if trial and meets(coverage_k(instance, trial, k), rcc):
-            kept = trial
-    return kept
 
 
 def short_faces(instance: Instance, k: int) -> int:
@@ -63,12 +54,12 @@ def plan_k(instance: Instance, method: str, rcc: float, k: int, time_limit: floa
     found_by, history = "greedy", [[round(time.perf_counter() - t0, 4), len(views), 1]]
     optimal, bound, lp_bound = None, None, None
     if method in ("exact", "best"):
-        pruned = prune_k(instance, views, rcc, k)
+        pruned = prune(instance, views, rcc, k)
         if len(pruned) < len(views):
             views, found_by = pruned, "greedy+prune"
         result = exact.solve(instance, rcc, time_limit, warm_start=views, deadline=deadline, k=k)
         lp_bound, bound = result.lp_bound, max(1, result.lower_bound)
-        if result.views and len(result.views) < len(views) and meets(coverage_k(instance, result.views, k), rcc):
+        if result.views and len(result.views) < len(views) and meets(coverage_of(instance, result.views, k), rcc):
             views, found_by = result.views, "exact"
         optimal = bool(result.optimal and len(views) <= len(result.views or views)) or bound >= len(views)
         bound = len(views) if optimal else min(bound, len(views))
@@ -77,7 +68,7 @@ def plan_k(instance: Instance, method: str, rcc: float, k: int, time_limit: floa
     short = short_faces(instance, k)
     if short:
         trace.append(f"{short} faces are seen by fewer than {k} candidates: they need every view that sees them")
-    return Plan(method=method, views=views, coverage=coverage_k(instance, views, k), rcc=rcc,
+    return Plan(method=method, views=views, coverage=coverage_of(instance, views, k), rcc=rcc,
                 n_candidates=instance.n_views, seconds=time.perf_counter() - t0, optimal=optimal,
                 lower_bound=bound, lp_bound=lp_bound, found_by=found_by if method == "best" else None,
                 history=history if method == "best" else None, params={"views_per_face": k}, trace=trace)

@@ -1,27 +1,37 @@
-"""Redundancy pruning: drop views whose removal keeps the RCC."""
+"""Relative coverage of a set of views, and redundancy pruning: drop views whose removal keeps the RCC.
+
+Both take ``k``, the views each face needs (``--views-per-face``; 1 is the paper's coverage).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..coverage import Instance
+from ..coverage import Instance, requirement
 from .record import meets
 
 
-def coverage_of(instance: Instance, views) -> float:
-    """Relative coverage A(X)/A(U) of the union of the given views' face sets."""
+def coverage_of(instance: Instance, views, k: int = 1) -> float:
+    """Relative coverage A(X)/A(U): the area of the faces seen by their requirement
+    (:func:`viewplan.coverage.requirement`) of the given views, over the coverable area."""
     views = list(views)
     if not views:
         return 0.0
-    covered = np.asarray(instance.seen[views].sum(axis=0)).ravel() > 0
-    return float(instance.mesh.face_areas[covered].sum()) / instance.coverable_area
+    return coverage_from_counts(instance, np.asarray(instance.seen[views].sum(axis=0)).ravel(),
+                                requirement(instance, k))
 
 
-def prune(instance: Instance, views: list[int], rcc: float) -> list[int]:
+def coverage_from_counts(instance: Instance, counts: np.ndarray, need: np.ndarray) -> float:
+    """The same from (F,) counts of the views seeing each face and (F,) requirements."""
+    done = (counts >= need) & (need > 0)
+    return float(instance.mesh.face_areas[done].sum()) / instance.coverable_area
+
+
+def prune(instance: Instance, views: list[int], rcc: float, k: int = 1) -> list[int]:
     """Try dropping each view, latest first (late views tend to add least); keep order."""
     kept = list(views)
     for view in reversed(views):
         trial = [v for v in kept if v != view]
-        if trial and meets(coverage_of(instance, trial), rcc):
+        if trial and meets(coverage_of(instance, trial, k), rcc):
             kept = trial
     return kept
