@@ -85,3 +85,10 @@ def test_faces_seen_by_fewer_than_k_candidates_need_all_of_them():
     with pytest.raises(InvalidInputError) as err:
         methods.plan(inst, "td", 1.0, views_per_face=2)
     assert err.value.field == "views_per_face"
+
+
+def test_greedy_with_two_views_per_face_takes_the_largest_missing_area_each_step():
+    # after views 0 and 2 only quad 5 lacks its second view: view 3 adds it, view 1 (4 quads) adds nothing
+    inst = instance_from_quads(6, [[0, 1, 2, 3, 4, 5], [0, 1, 2, 3], [0, 1, 2, 3, 4], [4, 5]])
+    p = methods.plan(inst, "greedy", 1.0, views_per_face=2)
+    assert p.views == [0, 2, 3] and p.coverage == pytest.approx(1.0)
