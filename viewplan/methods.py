@@ -18,6 +18,14 @@ from .rl.planning import AGENT_CLASSES
 AGENTS = tuple(AGENT_CLASSES)
 #: Methods that plan with more than one view per face (``views_per_face``).
 K_METHODS = ("greedy", "exact", "best")
+
+
+def check_views_per_face(method: str, k: int) -> None:
+    """More than one view per face works with :data:`K_METHODS` only."""
+    name, _ = parse_method(method)
+    if k > 1 and name not in K_METHODS:
+        raise InvalidInputError(f"more than one view per face works with {', '.join(K_METHODS)}, not {method} "
+                                "(the paper's boundary term is for one)", "views_per_face")
 METHODS = planners.HEURISTICS + ("lambda-greedy:λ", "exact", "best") + AGENTS
 
 
@@ -41,10 +49,8 @@ def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limi
     if instance.coverable_area <= 0:
         raise InvalidInputError("no candidate view sees any face", "cameras")
     start = time.perf_counter()
+    check_views_per_face(method, views_per_face)
     if views_per_face > 1:
-        if name not in K_METHODS:
-            raise InvalidInputError(f"more than one view per face works with {', '.join(K_METHODS)}; the "
-                                    f"paper's boundary term (and so {name}) is for one", "views_per_face")
         from .planners.multiview import plan_k
 
         out = plan_k(instance, name, rcc, views_per_face, time_limit)

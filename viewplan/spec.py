@@ -119,12 +119,10 @@ class JobSpec:
             raise InvalidInputError(f"must be an integer in [0, {MAX_EPISODES}], got {self.episodes!r}", "episodes")
         if not (_is_int(self.views_per_face) and 1 <= self.views_per_face <= 64):
             raise InvalidInputError(f"must be an integer in [1, 64], got {self.views_per_face!r}", "views_per_face")
-        if self.views_per_face > 1 and not self.visibility_only:
-            from .methods import K_METHODS, parse_method
+        if not self.visibility_only:
+            from .methods import check_views_per_face
 
-            if parse_method(self.method)[0] not in K_METHODS:
-                raise InvalidInputError(f"more than one view per face works with {', '.join(K_METHODS)}, not "
-                                        f"{self.method} (the paper's boundary term is for one)", "views_per_face")
+            check_views_per_face(self.method, self.views_per_face)
         if not (_is_int(self.beam_width) and 1 <= self.beam_width <= 1024):
             raise InvalidInputError(f"must be an integer in [1, 1024], got {self.beam_width!r}", "beam_width")
         if not (_is_int(self.seed) and 0 <= self.seed < 2**63):

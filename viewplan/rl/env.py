@@ -41,14 +41,14 @@ class ViewPlanningEnv:
         self.instance, self.rcc, self.lambdas = instance, rcc, tuple(float(x) for x in lambdas)
         self.n_views = instance.n_views
         self.starts = np.flatnonzero(np.diff(instance.seen.indptr) > 0)
-        self._next: dict[State, list] = {}  # state -> next view per action (None until computed)
+        self._next: dict[State, list] = {}  # state -> (view, successor) per action (None until computed)
         self._terminal: dict[State, bool] = {}
         self._parent: dict[State, tuple[State, int]] = {}  # how a state was first reached
         self._snapshots: OrderedDict[State, CoverState] = OrderedDict()
         self._snapshot_bytes, self._budget = 0, snapshot_bytes
         self._live = instance.state()
         self._live_key: State = ()
-        self.hits = self.misses = self.replayed = 0
+        self.hits = self.misses = 0
 
     def terminal(self, s: State) -> bool:
         done = self._terminal.get(s)
@@ -63,25 +63,29 @@ class ViewPlanningEnv:
 
     def view(self, s: State, action: int) -> int:
         """The view NBV(Λ[action]) adds to ``s`` (memoised)."""
-        nxt = self._next.setdefault(s, [None] * len(self.lambdas))
-        view = nxt[action]
-        if view is None:
-            self.misses += 1
-            self._goto(s)
-            live = self._live
-            view = nxt[action] = greedy.nbv(live, self.lambdas[action])[0]
-            succ = tuple(sorted(s + (view,)))
-            if succ not in self._terminal:
-                self._terminal[succ] = self._done(live.area + live.gain[view])
-            self._parent.setdefault(succ, (s, view))
-        else:
-            self.hits += 1
-        return view
+        return self._transition(s, action)[0]
 
     def step(self, s: State, action: int) -> tuple[State, int]:
         """The state NBV(Λ[action]) leads to from ``s``, and the view it adds."""
-        view = self.view(s, action)
-        return tuple(sorted(s + (view,))), view
+        view, succ = self._transition(s, action)
+        return succ, view
+
+    def _transition(self, s: State, action: int) -> tuple[int, State]:
+        nxt = self._next.setdefault(s, [None] * len(self.lambdas))
+        known = nxt[action]
+        if known is not None:
+            self.hits += 1
+            return known
+        self.misses += 1
+        self._goto(s)
+        live = self._live
+        view = greedy.nbv(live, self.lambdas[action])[0]
+        succ = tuple(sorted(s + (view,)))
+        if succ not in self._terminal:
+            self._terminal[succ] = self._done(live.area + live.gain[view])
+        self._parent.setdefault(succ, (s, view))
+        nxt[action] = (view, succ)
+        return view, succ
 
     def _goto(self, s: State) -> None:
         """Bring the live cover state to ``s``: from the nearest snapshot (or the live state, or the
@@ -101,7 +105,6 @@ class ViewPlanningEnv:
             self._live, path = self.instance.state(), list(t)[::-1] + path
         for v in reversed(path):
             self._live.add(v)
-        self.replayed += len(path)
         self._live_key = s
         self._snapshot(s)
 
