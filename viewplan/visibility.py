@@ -174,16 +174,24 @@ def render_chunk(mesh, cameras, settings, start: int, stop: int) -> list[tuple[n
 
 
 def _render_sharded(mesh, cameras, settings, executor, progress):
-    n = len(cameras)
-    size = max(8, -(-n // 16))
-    bounds = [(a, min(a + size, n)) for a in range(0, n, size)]
+    bounds = _chunks(len(cameras), max(8, -(-len(cameras) // 16)))
+    finished = executor.map(render_chunk, [(mesh, cameras, settings, a, b) for a, b in bounds])
+    return _in_camera_order(len(bounds), finished, len(cameras), progress)
+
+
+def _chunks(n: int, size: int) -> list[tuple[int, int]]:
+    return [(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def _in_camera_order(n_chunks: int, finished, n_views: int, progress):
+    """Rows of chunks that finish in any order, as ``(chunk index, rows)``, back in camera order."""
     parts, done = {}, 0
-    for k, rows in executor.map(render_chunk, [(mesh, cameras, settings, a, b) for a, b in bounds]):
+    for k, rows in finished:
         parts[k] = rows
         done += len(rows)
         if progress is not None:
-            progress(done, n)
-    return [row for k in range(len(bounds)) for row in parts[k]]
+            progress(done, n_views)
+    return [row for k in range(n_chunks) for row in parts[k]]
 
 
 _WORKER: dict = {}
@@ -205,22 +213,16 @@ def _render_parallel(mesh, cameras, settings, jobs, progress):
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     n = len(cameras)
-    size = max(8, -(-n // (4 * jobs)))  # a few chunks per process, so the last ones balance
-    bounds = [(a, min(a + size, n)) for a in range(0, n, size)]
-    parts, done = {}, 0
+    bounds = _chunks(n, max(8, -(-n // (4 * jobs))))  # a few chunks per process, so the last ones balance
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init,
                              initargs=(mesh, cameras, settings)) as pool:
-        futures = {pool.submit(_worker_chunk, a, b): a for a, b in bounds}
+        futures = {pool.submit(_worker_chunk, a, b): k for k, (a, b) in enumerate(bounds)}
         try:
-            for fut in as_completed(futures):
-                parts[futures[fut]] = fut.result()
-                done += len(parts[futures[fut]])
-                if progress is not None:
-                    progress(done, n)
+            return _in_camera_order(len(bounds), ((futures[f], f.result()) for f in as_completed(futures)), n,
+                                    progress)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
-    return [row for a, _ in bounds for row in parts[a]]
 
 
 def surface_visible(mesh: Mesh, cameras: cam.Cameras, i: int, raw_ids: np.ndarray) -> np.ndarray:
