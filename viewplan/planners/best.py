@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..coverage import Instance
-from . import exact, greedy
+from . import exact, greedy, heuristic
 from .prune import coverage_of, prune
 from .record import RCC_TOLERANCE, Plan, meets
 
@@ -146,13 +146,10 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
     deadline = t0 + time_limit
     heuristic_deadline = t0 + HEURISTIC_SHARE * time_limit
     best = _Best(t0, progress)
-    for name, step in (("greedy", lambda k: 0.0), ("alternating", greedy.alternating)):
-        s, _, _ = greedy.run(instance, rcc, step)
-        if meets(s.coverage, rcc):
-            best.offer(s.chosen, name)
-    s, _, _ = greedy.run(instance, rcc, lambda k: 0.0, overlap_rule=False)
-    if meets(s.coverage, rcc):
-        best.offer(s.chosen, "textbook-greedy")
+    for name in ("greedy", "alternating", "textbook-greedy"):
+        p = heuristic(instance, name, rcc)
+        if meets(p.coverage, rcc):
+            best.offer(p.views, name)
     steps = [(f"beam-{beam_width}", lambda: beam(instance, rcc, beam_width, heuristic_deadline)),
              ("multistart-greedy", lambda: multistart(instance, rcc, heuristic_deadline)),
              ("+prune", lambda: prune(instance, best.views, rcc)),
