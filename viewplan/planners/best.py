@@ -93,17 +93,9 @@ def beam(instance: Instance, rcc: float, width: int, deadline: float, lambdas=(0
 
 def multistart(instance: Instance, rcc: float, deadline: float) -> list[int] | None:
     """NBV(0) from single-view starts, largest area first (the deadline may cut the list short)."""
-    best = None
     areas = np.asarray(instance.seen @ instance.mesh.face_areas).ravel()
-    for view in np.argsort(-areas, kind="stable")[: int((areas > 0).sum())]:
-        if time.perf_counter() > deadline:
-            break
-        s = instance.state()
-        s.add(int(view))
-        s, _, _ = greedy.run(instance, rcc, lambda k: 0.0, state=s)
-        if meets(s.coverage, rcc) and (best is None or len(s.chosen) < len(best)):
-            best = list(s.chosen)
-    return best
+    found = greedy.multistart(instance, rcc, np.argsort(-areas, kind="stable")[: int((areas > 0).sum())], deadline)
+    return list(found[0].chosen) if found and meets(found[0].coverage, rcc) else None
 
 
 def two_for_one(instance: Instance, views: list[int], rcc: float, deadline: float) -> list[int]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -55,6 +56,21 @@ def run(instance: Instance, rcc: float, next_lambda: Callable[[int], float], ove
         state.add(view)
         lambdas.append(lam)
     return state, lambdas, trace
+
+
+def multistart(instance: Instance, rcc: float, starts, deadline: float | None = None):
+    """NBV(0) from each single-view start, in the given order; the shortest run (the first of
+    equals) as ``run`` returns it, or None when the deadline (``time.perf_counter()``) came first."""
+    best = None
+    for view in starts:
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        state = instance.state()
+        state.add(int(view))
+        out = run(instance, rcc, lambda k: 0.0, state=state)
+        if best is None or len(out[0].chosen) < len(best[0].chosen):
+            best = out
+    return best
 
 
 def alternating(step: int, lam: float = 1.0) -> float:
