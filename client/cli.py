@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from viewplan.cli import add_export_options, point
+from viewplan.cli import add_export_options, export_with_options, point
 from viewplan.errors import InvalidInputError
 
 from .api import Client, ClientError
@@ -57,17 +57,9 @@ def cmd_plan(c: Client, args) -> dict:
 
 
 def cmd_export(c: Client, args) -> dict:
-    from viewplan import export
-
     plan = c.result(args.job)
     try:
-        mesh = None
-        if args.mesh:
-            from viewplan import mesh as vm
-
-            mesh = vm.load(args.mesh)
-        files = export.write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit,
-                             mesh=mesh)
+        files = export_with_options(plan, args)
     except InvalidInputError as exc:
         raise ClientError("INVALID_ARGUMENT", str(exc)) from None
     return {"job_id": args.job, "files": [str(f) for f in files]}

@@ -234,16 +234,22 @@ def cmd_export(args) -> int:
         plan = json.loads(Path(args.plan).read_text())
     except (OSError, ValueError) as exc:
         raise InvalidInputError(f"cannot read a plan JSON from {args.plan}: {exc.__class__.__name__}", "plan") from None
+    files = export_with_options(plan, args)
+    n = len(export.waypoints(plan, args.axes))
+    print(f"{n} waypoints -> {', '.join(map(str, files))}")
+    return 0
+
+
+def export_with_options(plan: dict, args) -> list:
+    """:func:`viewplan.export.write` with the flags of :func:`add_export_options`; the files written."""
+    from . import export
+
     mesh = None
     if args.mesh:
         from . import mesh as vm
 
         mesh = vm.load(args.mesh)
-    files = export.write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit,
-                         mesh=mesh)
-    n = len(export.waypoints(plan, args.axes))
-    print(f"{n} waypoints -> {', '.join(map(str, files))}")
-    return 0
+    return export.write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit, mesh=mesh)
 
 
 def add_export_options(p: argparse.ArgumentParser) -> None:
