@@ -175,7 +175,6 @@ def summary(p) -> str:
 
 def cmd_train(args) -> int:
     from . import pipeline
-    from .coverage import Instance
     from .rl import planning
 
     spec = spec_from_args(args, mesh=args.input)
@@ -184,7 +183,7 @@ def cmd_train(args) -> int:
         vis = pipeline.visibility(spec, bars)
     finally:
         bars.close()
-    result = planning.train_and_save(Instance(vis.mesh, vis.seen()), spec.method, spec.rcc, args.out,
+    result = planning.train_and_save(pipeline.instance_of(vis), spec.method, spec.rcc, args.out,
                                      episodes=spec.episodes, seed=spec.seed, model=spec.model, progress=True)
     print(f"{spec.method}: {result['episodes']} episodes, {result['ms_per_episode']:.2f} ms/episode, "
           f"best episode {result['best_views']} views -> {args.out}")

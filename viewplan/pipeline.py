@@ -7,6 +7,7 @@ or one of the steps below it, so a new option is read in exactly one place.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +40,7 @@ class Result:
 
     @property
     def instance(self) -> Instance:
-        return Instance(self.visibility.mesh, self.visibility.seen())
+        return instance_of(self.visibility)
 
     @property
     def provenance(self) -> dict:
@@ -63,6 +64,18 @@ class Result:
         if self.tour is not None:
             d.update(self.tour.to_dict())
         return d
+
+
+_INSTANCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def instance_of(vis: vv.Visibility) -> Instance:
+    """The planning instance of a visibility matrix, built once per matrix: its derived arrays (edge
+    incidence, masks) cost seconds on large meshes, and the report plans one matrix many times."""
+    inst = _INSTANCES.get(vis)
+    if inst is None:
+        inst = _INSTANCES[vis] = Instance(vis.mesh, vis.seen())
+    return inst
 
 
 def view_poses(cams: vc.Cameras, views) -> list[dict]:
@@ -142,7 +155,7 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
     from . import methods
 
     emit = _checker(progress, cancel)
-    inst = Instance(vis.mesh, vis.seen())
+    inst = instance_of(vis)
     name, _ = methods.parse_method(spec.method)
     keep: dict = {}
     total, options = 0, {}
@@ -186,7 +199,7 @@ def run(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bo
 
 def coverage_summary(vis: vv.Visibility) -> dict:
     """Numbers a user wants after a visibility run."""
-    inst = Instance(vis.mesh, vis.seen())
+    inst = instance_of(vis)
     per_view = vis.faces_per_view()
     return {"faces": vis.mesh.n_faces, "views": vis.n_views, "faces_per_view": float(np.mean(per_view)),
             "coverable_faces": int(inst.coverable.sum()),
