@@ -137,12 +137,7 @@ def save_checkpoint(agent: Agent, instance: Instance, method: str, path) -> None
     """Weights, random state and bookkeeping, written atomically."""
     meta = {"method": method, "instance": instance_key(instance), "episodes_done": agent.episodes_done,
             "rng": agent.rng.bit_generator.state, "best_views": agent.best_views, "best_lambdas": agent.best_lambdas}
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, theta=agent.net.theta, history=np.asarray(agent.history, dtype=np.int64),
-             meta=np.str_(json.dumps(meta)))
-    tmp.replace(path)
+    _write_npz(path, meta, theta=agent.net.theta, history=np.asarray(agent.history, dtype=np.int64))
 
 
 def load_checkpoint(agent: Agent, instance: Instance, method: str, path) -> bool:
@@ -207,10 +202,15 @@ def save_model(agent: Agent, instance: Instance, method: str, path) -> None:
     meta = {"format": MODEL_FORMAT, "method": method, "n_views": instance.n_views,
             "instance": instance_key(instance), "hidden": agent.config.hidden,
             "lambdas": list(agent.config.lambdas), "episodes": agent.episodes_done, "rcc": agent.env.rcc}
+    _write_npz(path, meta, theta=agent.net.theta)
+
+
+def _write_npz(path, meta: dict, **arrays) -> None:
+    """Arrays plus a JSON ``meta`` in one .npz, written to a temporary name and renamed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, theta=agent.net.theta, meta=np.str_(json.dumps(meta)))
+    np.savez(tmp, meta=np.str_(json.dumps(meta)), **arrays)
     tmp.replace(path)
 
 
