@@ -1,14 +1,21 @@
 """viewplan on a Ray cluster (``pip install 'viewplan[ray]'``): an executor for sharded rendering
-and batches. ``viewplan`` itself never imports Ray; the CLI finds this through the entry point
-group ``viewplan.executors``.
+and batches, and a loopback cluster for tests and benchmarks. ``viewplan`` itself never imports Ray;
+the CLI finds this through the entry point group ``viewplan.executors``.
 
 Ray must send nothing off the machine: usage statistics are turned off before Ray is imported.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
+import signal
 import socket
+import subprocess
+import sys
+import tempfile
+import time
 
 from viewplan.errors import InvalidInputError
 
@@ -28,7 +35,12 @@ class RayExecutor:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         if address != "auto":
             _check_reachable(address, connect_timeout)
-        import ray
+            if _is_loopback(address.rpartition(":")[0]):
+                os.environ.update(LOOPBACK_ENV)  # this driver's servers stay on loopback too
+        try:
+            import ray
+        except ImportError:
+            raise InvalidInputError("needs the ray extra: pip install 'viewplan[ray]'", "ray") from None
 
         if not ray.is_initialized():
             try:
@@ -58,3 +70,90 @@ def _check_reachable(address: str, timeout: float) -> None:
     except (OSError, ValueError):
         raise InvalidInputError(f"no Ray cluster answers at {address} (give host:port of the head, or auto)",
                                 "ray") from None
+
+
+#: A driver of a cluster on 127.0.0.1 stays there: without the first variable Ray replaces the
+#: loopback address by the machine's own (``ray._private.services.resolve_ip_for_localhost``), and
+#: the driver's servers listen on it. Usage statistics stay off; the loopback cluster needs no token.
+LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0",
+                "RAY_AUTH_MODE": "disabled"}
+
+#: ``ray start`` that keeps ``--node-ip-address 127.0.0.1`` (so every server of the node binds
+#: loopback only) and still lets worker nodes join, which the variable above would forbid.
+_RAY_START_LOOPBACK = ("import sys; from ray._private import services; "
+                       "services.resolve_ip_for_localhost = lambda host: host; "
+                       "from ray.scripts.scripts import main; sys.argv[0] = 'ray'; sys.exit(main())")
+
+
+def _is_loopback(host: str) -> bool:
+    return host in ("localhost", "::1", "[::1]") or host.startswith("127.")
+
+
+@contextlib.contextmanager
+def local_cluster(nodes: int = 2, cpus_per_node: int = 1, timeout: float = 60.0):
+    """A Ray cluster on 127.0.0.1 only: a head and ``nodes - 1`` worker nodes, each a ``ray start
+    --block`` process with ``cpus_per_node`` CPUs. Yields the head's ``127.0.0.1:PORT``; on exit
+    each ``ray start`` is stopped by its process id (SIGTERM stops the Ray processes it started)
+    and the temporary directory is removed. Nothing here runs a broad ``ray stop``."""
+    ray_start = [sys.executable, "-c", _RAY_START_LOOPBACK, "start"]
+    port = _free_port()
+    address = f"127.0.0.1:{port}"
+    temp = tempfile.mkdtemp(prefix="vpray-")  # short: Ray's socket paths must fit in 107 bytes
+    env = {**os.environ, **LOOPBACK_ENV}
+    env.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")
+    common = ["--block", "--node-ip-address", "127.0.0.1", "--num-cpus", str(cpus_per_node),
+              "--disable-usage-stats"]
+    head = [*ray_start, "--head", "--port", str(port), "--include-dashboard", "false",
+            "--temp-dir", temp, *common]
+    procs = []
+    try:
+        procs.append(subprocess.Popen(head, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      start_new_session=True))
+        _wait_listening(port, timeout, procs[0])
+        for _ in range(nodes - 1):
+            procs.append(subprocess.Popen([*ray_start, "--address", address, *common], env=env,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                          start_new_session=True))
+        _wait_nodes(address, nodes, timeout, env)
+        yield address
+    finally:
+        for proc in reversed(procs):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        for proc in reversed(procs):
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)  # its own session: this reaches only what it started
+                proc.wait()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_listening(port: int, timeout: float, proc: subprocess.Popen) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if proc.poll() is not None:
+            raise RuntimeError(f"ray start --head exited with code {proc.returncode}")
+        with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), timeout=1):
+            return
+        time.sleep(0.2)
+    raise TimeoutError(f"the Ray head did not listen on 127.0.0.1:{port} within {timeout:g} s")
+
+
+def _wait_nodes(address: str, nodes: int, timeout: float, env: dict) -> None:
+    """Until ``ray status`` lists ``nodes`` alive nodes (in a child, so this process need not join)."""
+    probe = ("import ray, sys, time\n"
+             f"ray.init(address={address!r}, log_to_driver=False, logging_level='ERROR')\n"
+             f"end = time.monotonic() + {timeout}\n"
+             f"while sum(n['Alive'] for n in ray.nodes()) < {nodes}:\n"
+             "    if time.monotonic() > end: sys.exit(1)\n"
+             "    time.sleep(0.2)\n")
+    r = subprocess.run([sys.executable, "-c", probe], env={**env, **LOOPBACK_ENV}, capture_output=True, timeout=timeout + 30)
+    if r.returncode != 0:
+        raise TimeoutError(f"fewer than {nodes} Ray nodes joined within {timeout:g} s")

@@ -58,18 +58,26 @@ UNARY_THREADS = 32
 
 def create_server(address="127.0.0.1:0", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
                   tls_key=None, token=None, max_queued=64, max_watchers=256, max_uploads=16,
-                  max_job_seconds=3600.0):
+                  max_job_seconds=3600.0, ray=None):
     """Build the server (not started) and bind it: returns ``(server, port, parts)`` where ``parts``
     holds the ``store``, the job ``manager`` and the ``health`` servicer. ``127.0.0.1:0`` picks a free
     port, as tests do. Start with :func:`start`, stop with :func:`stop`.
 
     Streams cannot starve the rest: at most ``max_watchers`` WatchJob and ``max_uploads`` UploadMesh
     streams are open at once (more get RESOURCE_EXHAUSTED), and the thread pool holds
-    :data:`UNARY_THREADS` more than they can take, for unary calls and health checks."""
+    :data:`UNARY_THREADS` more than they can take, for unary calls and health checks.
+
+    ``ray`` (``host:port`` of a Ray head, or ``auto``) runs the jobs as tasks on that cluster
+    (:mod:`viewplan_server.ray_jobs`); the ``ray`` extra must be installed."""
     store = Store(data_dir)
     store.clear_uploads()
     recovered = store.recover()
-    manager = Manager(store, workers)
+    if ray:
+        from .ray_jobs import RayManager
+
+        manager = RayManager(store, ray, workers)
+    else:
+        manager = Manager(store, workers)
     interceptors = [TokenAuth(token)] if token else []
     threads = max_watchers + max_uploads + UNARY_THREADS
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=threads), interceptors=interceptors,
@@ -106,11 +114,14 @@ def stop(server, parts, grace: float = 10.0) -> None:
 
 
 def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
-          tls_key=None, token=None, max_queued=64, max_watchers=256, max_uploads=16, max_job_seconds=3600.0) -> int:
+          tls_key=None, token=None, max_queued=64, max_watchers=256, max_uploads=16, max_job_seconds=3600.0,
+          ray=None) -> int:
+    from viewplan.errors import InvalidInputError
+
     try:
         server, port, parts = create_server(address, data_dir, workers, max_mesh_mb, tls_cert, tls_key, token,
-                                            max_queued, max_watchers, max_uploads, max_job_seconds)
-    except (ValueError, OSError) as exc:
+                                            max_queued, max_watchers, max_uploads, max_job_seconds, ray)
+    except (ValueError, OSError, InvalidInputError) as exc:
         print(f"viewplan serve: {exc}", file=sys.stderr)
         return 2
     if port == 0:
@@ -119,7 +130,8 @@ def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_me
     start(server, parts)
     host = address.rsplit(":", 1)[0]
     recovered = parts["recovered"]
-    print(f"viewplan serve: listening on {host}:{port} (data {data_dir}, {workers} workers"
+    where = f"{workers} Ray tasks on {ray}" if ray else f"{workers} workers"
+    print(f"viewplan serve: listening on {host}:{port} (data {data_dir}, {where}"
           f"{', re-queued ' + str(len(recovered)) + ' interrupted jobs' if recovered else ''})", flush=True)
 
     done = threading.Event()
@@ -134,4 +146,4 @@ def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_me
 
 def run(args) -> int:
     return serve(args.address, args.data_dir, args.workers, args.max_mesh_mb, args.tls_cert, args.tls_key,
-                 args.token, args.max_queued, args.max_watchers, args.max_uploads, args.max_job_seconds)
+                 args.token, args.max_queued, args.max_watchers, args.max_uploads, args.max_job_seconds, args.ray)

@@ -202,6 +202,12 @@ class Store:
             db.execute("COMMIT")
         return self.get_job(job_id)
 
+    def requeue(self, job_id: str, reason: str) -> None:
+        """A running job goes back to the queue (its attempt stays counted)."""
+        with self._connect() as db:
+            db.execute("UPDATE jobs SET state = ?, progress = ?, error = ?, updated = ? WHERE id = ? AND state = ?",
+                       (QUEUED, json.dumps({"stage": "queued"}), reason, time.time(), job_id, RUNNING))
+
     def recover(self, graceful: bool = False) -> list[str]:
         """Running jobs go back to the queue. After a crash an attempt counts, and a job fails after
         MAX_ATTEMPTS; a graceful stop (SIGTERM) does not count it."""

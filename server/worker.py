@@ -23,10 +23,11 @@ def _die_with_parent() -> None:
 
 
 class Reporter:
-    """Pipeline progress events as throttled store writes; each write doubles as a cancel check."""
+    """Pipeline progress events as throttled writes to ``sink(progress) -> cancel requested``
+    (the store here, the job board on Ray); each write doubles as a cancel check."""
 
-    def __init__(self, store: st.Store, job_id: str):
-        self.store, self.job_id = store, job_id
+    def __init__(self, sink):
+        self.sink = sink
         self._last = 0.0
 
     def __call__(self, event: dict) -> None:
@@ -43,7 +44,7 @@ class Reporter:
         if not force and now - self._last < 0.25:
             return
         self._last = now
-        if self.store.set_progress(self.job_id, progress):
+        if self.sink(progress):
             raise Cancelled("cancelled by request")
 
 
@@ -58,7 +59,7 @@ def run_job(data_dir: str, job_id: str) -> None:
 
     store = st.Store(data_dir)
     job = StoredJob.from_dict(store.get_job(job_id)["spec"])
-    reporter = Reporter(store, job_id)
+    reporter = Reporter(lambda progress: store.set_progress(job_id, progress))
     try:
         from viewplan import mesh as vm
 

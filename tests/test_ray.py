@@ -1,0 +1,151 @@
+"""Issue #15 on a real Ray cluster: a head and a second worker node on 127.0.0.1 (CPU only), started
+and stopped by their process ids. Sharded rendering, batches, a killed worker, the service backend."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+import viewplan_client as vcl
+from viewplan import pipeline
+from viewplan import visibility as vv
+from viewplan.spec import JobSpec
+from viewplan_ray import local_cluster
+
+from .test_server import SMALL as SERVER_SMALL
+from .test_server import Server
+
+SMALL = ["--cameras", "sphere:24", "--width", "64", "--height", "48"]
+
+
+def listening() -> set[tuple[str, int]]:
+    """(address, port) of every listening TCP socket on this machine, from /proc/net/tcp{,6}."""
+    out = set()
+    for name in ("tcp", "tcp6"):
+        path = Path("/proc/net") / name
+        if not path.exists():
+            continue
+        for line in path.read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            if state == "0A":
+                addr, port = local.split(":")
+                out.add((addr, int(port, 16)))
+    return out
+
+
+LOOPBACK = {"0100007F", "00000000000000000000000001000000", "0000000000000000FFFF00000100007F"}
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    before = listening()
+    with local_cluster(nodes=2, cpus_per_node=1) as address:
+        yield address, before
+
+
+def ray_workers(task: str) -> list[int]:
+    """Process ids of Ray workers that run ``task`` now (Ray titles them ``ray::TASK``)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                cmd = (proc / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if cmd.startswith(f"ray::{task}".encode()):
+                pids.append(int(proc.name))
+    return pids
+
+
+def test_the_cluster_listens_on_loopback_only(cluster):
+    address, before = cluster
+    opened = listening() - before
+    assert any(port == int(address.rsplit(":", 1)[1]) for _, port in opened)  # the head's GCS is among them
+    assert all(addr in LOOPBACK for addr, _ in opened), sorted(opened)
+
+
+def test_sharded_visibility_equals_the_local_matrix(cluster, tmp_path):
+    address, _ = cluster
+    mesh = tmp_path / "ball.ply"
+    trimesh.creation.icosphere(subdivisions=3).export(mesh)
+    outs = {}
+    for where in ("local", "ray"):
+        out = tmp_path / f"{where}.npz"
+        extra = ["--ray", address] if where == "ray" else []
+        env = {**os.environ, "VIEWPLAN_CACHE_DIR": str(tmp_path / f"cache-{where}")}  # each renders afresh
+        r = subprocess.run([sys.executable, "-m", "viewplan.cli", "visibility", str(mesh), "--out", str(out),
+                            *SMALL, *extra], capture_output=True, text=True, timeout=180, env=env)
+        assert r.returncode == 0, r.stderr
+        outs[where] = vv.load(out).pixels
+    assert outs["ray"].shape == outs["local"].shape and (outs["ray"] != outs["local"]).nnz == 0
+    assert outs["local"].nnz > 0
+
+
+def test_a_batch_gives_the_one_by_one_plans_even_when_a_worker_is_killed(cluster, tmp_path, monkeypatch):
+    address, _ = cluster
+    monkeypatch.setenv("VIEWPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    for k in range(4):
+        trimesh.creation.icosphere(subdivisions=2 + k % 2, radius=1 + k).export(meshes / f"ball{k}.ply")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "viewplan.cli", "batch", str(meshes), "--out", str(out), *SMALL,
+                             "--methods", "greedy", "alternating", "--ray", address],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    killed, deadline = [], time.monotonic() + 120
+    while not killed and proc.poll() is None and time.monotonic() < deadline:
+        pids = ray_workers("run_one")
+        if pids:
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+        time.sleep(0.02)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert killed, "no Ray worker ran a batch job"
+    assert proc.returncode == 0, stderr
+    for k in range(4):
+        for method in ("greedy", "alternating"):
+            spec = JobSpec(mesh=str(meshes / f"ball{k}.ply"), cameras="sphere:24", width=64, height=48, jobs=1,
+                           method=method)
+            plan = json.loads((out / "jobs" / f"ball{k}__{method}__rcc1__seed0.json").read_text())
+            assert plan["views"] == pipeline.run(spec).plan.views
+
+
+def test_the_service_on_ray_runs_cancels_and_recovers_jobs(cluster, tmp_path):
+    address, _ = cluster
+    mesh = tmp_path / "ico.ply"
+    trimesh.creation.icosphere(subdivisions=3).export(mesh, encoding="ascii")
+    s = Server(tmp_path / "data", "--ray", address, "--workers", "2")
+    try:
+        assert "Ray tasks" in s.first_line
+        with vcl.Client(s.address) as c:
+            mesh_id = c.upload_mesh(mesh)
+            plain = c.create_job(mesh_id, method="greedy", **SERVER_SMALL)
+            long = c.create_job(mesh_id, method="td", episodes=10_000_000, time_limit=300, **SERVER_SMALL)
+            assert c.wait(plain, timeout=120)["state"] == "succeeded"
+            spec = JobSpec(mesh=str(mesh), method="greedy", jobs=1, **SERVER_SMALL)
+            assert c.result(plain)["views"] == pipeline.run(spec).plan.views
+            deadline = time.monotonic() + 60
+            while c.status(long)["progress"].get("episode", 0) < 5 and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert c.status(long)["progress"]["stage"] == "planning"  # progress comes back from the task
+            c.cancel(long)
+            assert c.wait(long, timeout=60)["state"] == "cancelled"
+
+            lost = c.create_job(mesh_id, method="sarsa", episodes=300, **SERVER_SMALL)
+            deadline = time.monotonic() + 60
+            while not ray_workers("run_job") and time.monotonic() < deadline:
+                time.sleep(0.02)
+            for pid in ray_workers("run_job"):
+                os.kill(pid, signal.SIGKILL)  # the worker is lost mid-job
+            done = c.wait(lost, timeout=180)
+            assert done["state"] == "succeeded" and done["attempts"] == 2, done
+            assert np.isfinite(c.result(lost)["coverage"])
+    finally:
+        s.stop()
