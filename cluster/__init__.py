@@ -7,6 +7,7 @@ Ray must send nothing off the machine: usage statistics are turned off before Ra
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import shutil
@@ -24,7 +25,8 @@ MAX_RETRIES = 3
 
 
 class RayExecutor:
-    """Tasks on the Ray cluster at ``address`` (``host:port`` of the head's GCS, or ``auto``).
+    """Tasks on the Ray cluster at ``address``: ``host:port`` of the head's GCS, ``auto`` (the
+    cluster this machine belongs to), or ``local`` (a loopback cluster started here, stopped at exit).
 
     ``map(fn, args_list)`` submits ``fn(*args)`` per item (one CPU each) and yields
     ``(index, result)`` as tasks finish; a task whose worker dies is retried up to
@@ -33,6 +35,10 @@ class RayExecutor:
 
     def __init__(self, address: str, connect_timeout: float = 5.0):
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        if address == "local":  # a loopback cluster of this machine's cores, for this process's lifetime
+            stack = contextlib.ExitStack()
+            address = stack.enter_context(local_cluster(nodes=1, cpus_per_node=os.cpu_count() or 1))
+            atexit.register(stack.close)
         if address != "auto":
             _check_reachable(address, connect_timeout)
             if _is_loopback(address.rpartition(":")[0]):
@@ -154,6 +160,7 @@ def _wait_nodes(address: str, nodes: int, timeout: float, env: dict) -> None:
              f"while sum(n['Alive'] for n in ray.nodes()) < {nodes}:\n"
              "    if time.monotonic() > end: sys.exit(1)\n"
              "    time.sleep(0.2)\n")
-    r = subprocess.run([sys.executable, "-c", probe], env={**env, **LOOPBACK_ENV}, capture_output=True, timeout=timeout + 30)
+    r = subprocess.run([sys.executable, "-c", probe], env={**env, **LOOPBACK_ENV}, capture_output=True,
+                       timeout=timeout + 30)
     if r.returncode != 0:
         raise TimeoutError(f"fewer than {nodes} Ray nodes joined within {timeout:g} s")

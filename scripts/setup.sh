@@ -24,7 +24,7 @@ fi
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 if [ "${1:-}" = "--dev" ]; then
-    .venv/bin/python -m pip install -q -e ".[dev]"
+    .venv/bin/python -m pip install -q -e ".[dev,ray]"
     (cd examples/node && npm ci --no-audit --no-fund --loglevel=error)
 else
     .venv/bin/python -m pip install -q -e .

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+from importlib.metadata import entry_points
 from pathlib import Path
 
 from . import mesh as vm
@@ -59,6 +60,16 @@ def run_one(spec_dict: dict) -> dict:
         return {"error": str(exc)}
     except Exception as exc:  # noqa: BLE001 -- one broken job is reported, the others go on
         return {"error": f"internal error ({type(exc).__name__})"}
+
+
+def executor_for(address: str | None):
+    """The executor of ``--ray ADDRESS|auto|local`` (the ``ray`` extra registers it), or None."""
+    if address is None:
+        return None
+    found = [e for e in entry_points(group="viewplan.executors") if e.name == "ray"]
+    if not found:
+        raise InvalidInputError("needs the ray extra: pip install 'viewplan[ray]'", "ray")
+    return found[0].load()(address)
 
 
 class Sequential:

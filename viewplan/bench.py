@@ -12,7 +12,7 @@ from .coverage import Instance
 
 
 def run(args) -> int:
-    return {"visibility": bench_visibility, "nbv": bench_nbv, "rl": bench_rl}[args.what](args)
+    return {"visibility": bench_visibility, "nbv": bench_nbv, "rl": bench_rl, "batch": bench_batch}[args.what](args)
 
 
 def bench_visibility(args) -> int:
@@ -119,3 +119,49 @@ def bench_rl(args) -> int:
     from .rl import bench as rl_bench
 
     return rl_bench.run(_instance(args), args.episodes)
+
+
+def bench_batch(args) -> int:
+    """Wall time of one batch over generated meshes in one process, then as tasks of ``--ray`` (by
+    default a loopback cluster of this machine's cores, whose start is timed apart); the plans must
+    agree. Each run renders afresh (its own empty cache)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    import trimesh
+
+    from . import batch
+    from .spec import spec_from_args
+
+    base = spec_from_args(args, mesh=None, jobs=1)
+    with tempfile.TemporaryDirectory(prefix="vpbench-") as tmp:
+        tmp = Path(tmp)
+        (tmp / "meshes").mkdir()
+        rng = np.random.default_rng(0)
+        for k in range(args.meshes):  # bumpy spheres of 20,480 faces, each with a small moon
+            ball = trimesh.creation.icosphere(subdivisions=5)
+            ball.vertices *= 1 + 0.08 * rng.standard_normal((len(ball.vertices), 1))
+            moon = trimesh.creation.icosphere(subdivisions=2, radius=0.3).apply_translation([1.4 + 0.1 * k, 0, 0])
+            trimesh.util.concatenate([ball, moon]).export(tmp / "meshes" / f"bumpy{k}.ply")
+        runs = {}
+        os.environ["VIEWPLAN_CACHE_DIR"] = str(tmp / "cache-local")
+        t = time.perf_counter()
+        runs["local"] = batch.run(tmp / "meshes", tmp / "local", base, log=lambda line: None)
+        local_s = time.perf_counter() - t
+        os.environ["VIEWPLAN_CACHE_DIR"] = str(tmp / "cache-ray")  # workers started below inherit it
+        t = time.perf_counter()
+        executor = batch.executor_for(args.ray)
+        start_s = time.perf_counter() - t
+        t = time.perf_counter()
+        runs["ray"] = batch.run(tmp / "meshes", tmp / "ray", base, executor=executor, log=lambda line: None)
+        ray_s = time.perf_counter() - t
+    same = [a["n_views"] for a in runs["local"]] == [b["n_views"] for b in runs["ray"]]
+    cpus = int(sum(n["Resources"].get("CPU", 0) for n in executor._ray.nodes() if n["Alive"]))
+    print(f"batch of {args.meshes} generated meshes (20,480 + 320 faces), {base.cameras} at "
+          f"{base.width}x{base.height}, method {base.method}")
+    print(f"one process:          {local_s:7.1f} s  ({3600 * args.meshes / local_s:6.0f} jobs/h)")
+    print(f"Ray, {cpus} CPUs ({args.ray}): {ray_s:7.1f} s  ({3600 * args.meshes / ray_s:6.0f} jobs/h), "
+          f"speed-up {local_s / ray_s:.2f}x; cluster start {start_s:.1f} s")
+    print(f"plans identical: {same}")
+    return 0 if same else 1

@@ -107,19 +107,9 @@ def mesh_label(spec: JobSpec) -> str:
     return getattr(spec.mesh, "name", None) or Path(str(spec.mesh)).stem
 
 
-def executor_for(address: str | None):
-    """The executor of ``--ray ADDRESS|auto`` (the ``ray`` extra registers it), or None."""
-    if address is None:
-        return None
-    found = [e for e in entry_points(group="viewplan.executors") if e.name == "ray"]
-    if not found:
-        raise InvalidInputError("needs the ray extra: pip install 'viewplan[ray]'", "ray")
-    return found[0].load()(address)
-
-
 def cmd_visibility(args) -> int:
+    from . import batch, pipeline
     from . import mesh as vm
-    from . import pipeline
     from . import visibility as vv
 
     spec = spec_from_args(args, visibility_only=True)
@@ -127,7 +117,7 @@ def cmd_visibility(args) -> int:
     info = mesh.summary()
     print(f"{mesh.name}: {info['faces']} faces ({info['degenerate_faces']} degenerate, never counted), "
           f"{info['border_edges']} border and {info['non_manifold_edges']} non-manifold edges")
-    executor = executor_for(args.ray)
+    executor = batch.executor_for(args.ray)
     if executor is None:
         vis = run_spec(spec.replace(mesh=mesh)).visibility
     else:
@@ -194,7 +184,7 @@ def cmd_batch(args) -> int:
     from . import batch
 
     base = spec_from_args(args, mesh=None)
-    rows = batch.run(args.source, args.out, base, args.rccs, args.methods, args.seeds, executor_for(args.ray))
+    rows = batch.run(args.source, args.out, base, args.rccs, args.methods, args.seeds, batch.executor_for(args.ray))
     failed = [r for r in rows if r["error"]]
     print(f"batch: {len(rows)} jobs, {len(failed)} failed -> {Path(args.out) / 'summary.md'}")
     return 1 if failed else 0
@@ -291,7 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("mesh")
     add_spec_options(p, VISIBILITY_OPTIONS)
     p.add_argument("--out", required=True, help="output .npz (docs/formats.md)")
-    p.add_argument("--ray", default=None, metavar="ADDRESS", help="render in shards on a Ray cluster (or auto)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="render in shards on a Ray cluster: host:port, auto, or local (one started here)")
     p.set_defaults(func=cmd_visibility)
 
     p = sub.add_parser("batch", help="one job spec over many meshes and a grid of RCCs, methods, seeds")
@@ -301,7 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rccs", type=float, nargs="*", default=[], help="grid of RCCs (default: --rcc)")
     p.add_argument("--methods", nargs="*", default=[], help="grid of methods (default: --method)")
     p.add_argument("--seeds", type=int, nargs="*", default=[], help="grid of seeds (default: --seed)")
-    p.add_argument("--ray", default=None, metavar="ADDRESS", help="run the jobs as tasks on a Ray cluster (or auto)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the jobs as tasks on a Ray cluster: host:port, auto, or local (one started here)")
     p.set_defaults(func=cmd_batch)
 
     p = sub.add_parser("plan", help="plan views")
@@ -357,6 +349,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("input", nargs="?", default=None)
     add_spec_options(b, VISIBILITY_OPTIONS, **small)
     b.add_argument("--episodes", type=int, default=2000)
+    b = bsub.add_parser("batch", help="a batch in one process against the same batch on Ray")
+    add_spec_options(b, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit"), **small)
+    b.add_argument("--meshes", type=int, default=8)
+    b.add_argument("--ray", default="local", metavar="ADDRESS", help="host:port, auto, or local (default)")
     p.set_defaults(func=cmd_bench)
 
     # Other layers add commands (``serve`` from viewplan_server) without this package importing them.
