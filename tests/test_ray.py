@@ -149,3 +149,24 @@ def test_the_service_on_ray_runs_cancels_and_recovers_jobs(cluster, tmp_path):
             assert np.isfinite(c.result(lost)["coverage"])
     finally:
         s.stop()
+
+
+def test_a_report_on_ray_equals_the_local_report(cluster, tmp_path):
+    from viewplan.cli import main
+
+    address, _ = cluster
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box().subdivide().export(meshes / "box.ply")
+    trimesh.creation.icosphere(subdivisions=2).export(meshes / "ball.obj")
+    common = ["--cameras", "sphere:16", "--width", "64", "--height", "48", "--episodes", "15", "--methods", "greedy",
+              "td", "exact", "--fig8-rccs", "0.9", "--fig8-episodes", "5", "--time-limit", "5"]
+    for where in ("local", "ray"):
+        assert main(["report", str(meshes), "--out", str(tmp_path / where), *common,
+                     *(["--ray", address] if where == "ray" else [])]) == 0
+    local, ray = (json.loads((tmp_path / w / "results.json").read_text()) for w in ("local", "ray"))
+    assert [r["name"] for r in ray] == [r["name"] for r in local] and len(local) == 2
+    assert [(r["views"], r["by_rcc"], r["lower_bound"]) for r in ray] == \
+        [(r["views"], r["by_rcc"], r["lower_bound"]) for r in local]
+    pictures = sorted(f.name for f in (tmp_path / "local" / "meshes").iterdir())
+    assert pictures == sorted(f.name for f in (tmp_path / "ray" / "meshes").iterdir()) and "box_fig6.png" in pictures

@@ -333,6 +333,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fig8-rccs", type=float, nargs="*", default=list(FIG8_RCCS))
     p.add_argument("--fig8-episodes", type=int, default=300)
     p.add_argument("--fig8-time-limit", type=float, default=10.0)
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="each mesh a task on a Ray cluster: host:port, auto, or local (one started here)")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("bench", help="print speed figures")

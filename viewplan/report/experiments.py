@@ -137,6 +137,27 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
     return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy"), "agents": agents}
 
 
+def _report_here(path: Path, args, log, out: Path) -> tuple[dict, dict]:
+    res, ctx = run_mesh(path, args, log)
+    if ctx is not None:
+        write_pictures(out, res, ctx)
+    return dict(res.__dict__), {}
+
+
+def report_one(path: str, args) -> tuple[dict, dict[str, bytes]]:
+    """One mesh of the report as a plain function an executor can ship (a Ray task): its record
+    (the fields of :class:`MeshResult`) and its pictures, ``file name -> bytes``."""
+    import tempfile
+
+    res, ctx = run_mesh(Path(path), args, Quiet())
+    files = {}
+    if ctx is not None:
+        with tempfile.TemporaryDirectory(prefix="vpreport-") as tmp:
+            write_pictures(Path(tmp), res, ctx)
+            files = {f.name: f.read_bytes() for f in sorted((Path(tmp) / "meshes").iterdir())}
+    return dict(res.__dict__), files
+
+
 def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
     mesh, seen, cams, best = ctx["mesh"], ctx["vis"].seen(), ctx["cams"], ctx["best"]
     folder = out / "meshes"
@@ -240,6 +261,19 @@ def write_figures(out: Path, results: list[MeshResult], methods) -> None:
         plt.close(fig)
 
 
+class Quiet:
+    """The log of a mesh reported elsewhere (a Ray task): no bars."""
+
+    def status(self, text: str) -> None:
+        pass
+
+    def views(self, name):
+        return None
+
+    def episode(self, method):
+        return None
+
+
 class Log:
     """Progress on stderr: one bar over meshes, one over the current step."""
 
@@ -293,19 +327,29 @@ def run(args) -> int:
     start = time.perf_counter()
     log = Log(len(paths))
     results = []
-    for path in paths:
-        res, ctx = run_mesh(path, args, log)
-        if ctx is not None:
-            write_pictures(out, res, ctx)
-        else:
-            print(f"viewplan report: skipped {path.name}: {res.error}", file=sys.stderr)
-        results.append(res)
+    if getattr(args, "ray", None):  # each mesh a task; its pictures come back as bytes
+        from ..batch import executor_for
+
+        finished = executor_for(args.ray).map(report_one, [(str(p), args) for p in paths])
+    else:
+        finished = ((k, _report_here(path, args, log, out)) for k, path in enumerate(paths))
+    for k, (record, files) in finished:
+        res = MeshResult(**record)
+        for name, data in files.items():
+            (out / "meshes").mkdir(exist_ok=True)
+            (out / "meshes" / name).write_bytes(data)
+        if res.error:
+            print(f"viewplan report: skipped {paths[k].name}: {res.error}", file=sys.stderr)
+        results.append((k, res))
+        results.sort(key=lambda item: item[0])  # the inputs' order, whichever task finished first
         # rewritten after every mesh, so an interrupted run still leaves a usable report
-        (out / "results.json").write_text(json.dumps([_public(r) for r in results], indent=1))
-        write_table(out, results, args.methods)
-        write_figures(out, results, args.methods)
+        done = [r for _, r in results]
+        (out / "results.json").write_text(json.dumps([_public(r) for r in done], indent=1))
+        write_table(out, done, args.methods)
+        write_figures(out, done, args.methods)
         log.bar.update(1)
     log.close()
+    results = [r for _, r in results]
     meta = {"command": " ".join(["viewplan", *sys.argv[1:]]), "seconds": time.perf_counter() - start,
             "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}",
             "episodes": args.episodes, "rcc": args.rcc, "cameras": args.cameras,
