@@ -95,6 +95,7 @@ def test_a_batch_gives_the_one_by_one_plans_even_when_a_worker_is_killed(cluster
     meshes.mkdir()
     for k in range(4):
         trimesh.creation.icosphere(subdivisions=2 + k % 2, radius=1 + k).export(meshes / f"ball{k}.ply")
+    (meshes / "broken.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 2\nend_header\n")
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "viewplan.cli", "batch", str(meshes), "--out", str(out), *SMALL,
                              "--methods", "greedy", "alternating", "--ray", address],
@@ -108,7 +109,9 @@ def test_a_batch_gives_the_one_by_one_plans_even_when_a_worker_is_killed(cluster
         time.sleep(0.02)
     stdout, stderr = proc.communicate(timeout=300)
     assert killed, "no Ray worker ran a batch job"
-    assert proc.returncode == 0, stderr
+    assert proc.returncode == 1, stderr  # the broken mesh failed, the others ran
+    broken = [line for line in (out / "summary.csv").read_text().splitlines() if line.startswith("broken")]
+    assert len(broken) == 2 and all("cannot read" in line for line in broken)
     for k in range(4):
         for method in ("greedy", "alternating"):
             spec = JobSpec(mesh=str(meshes / f"ball{k}.ply"), cameras="sphere:24", width=64, height=48, jobs=1,
@@ -152,8 +155,6 @@ def test_the_service_on_ray_runs_cancels_and_recovers_jobs(cluster, tmp_path):
 
 
 def test_a_report_on_ray_equals_the_local_report(cluster, tmp_path):
-    from viewplan.cli import main
-
     address, _ = cluster
     meshes = tmp_path / "meshes"
     meshes.mkdir()
@@ -161,9 +162,11 @@ def test_a_report_on_ray_equals_the_local_report(cluster, tmp_path):
     trimesh.creation.icosphere(subdivisions=2).export(meshes / "ball.obj")
     common = ["--cameras", "sphere:16", "--width", "64", "--height", "48", "--episodes", "15", "--methods", "greedy",
               "td", "exact", "--fig8-rccs", "0.9", "--fig8-episodes", "5", "--time-limit", "5"]
-    for where in ("local", "ray"):
-        assert main(["report", str(meshes), "--out", str(tmp_path / where), *common,
-                     *(["--ray", address] if where == "ray" else [])]) == 0
+    for where in ("local", "ray"):  # in children: this process never joins the cluster, which outlives it
+        r = subprocess.run([sys.executable, "-m", "viewplan.cli", "report", str(meshes), "--out", str(tmp_path / where),
+                            *common, *(["--ray", address] if where == "ray" else [])],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
     local, ray = (json.loads((tmp_path / w / "results.json").read_text()) for w in ("local", "ray"))
     assert [r["name"] for r in ray] == [r["name"] for r in local] and len(local) == 2
     assert [(r["views"], r["by_rcc"], r["lower_bound"]) for r in ray] == \
