@@ -27,6 +27,18 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
     assert records["box"]["rcc"] == 0.99 and records["ball"]["rcc"] == 1.0
     assert records["box"]["episodes"] == 15 and records["box"]["visibility"] == "surface"
     assert records["box"]["protocol"]["td:paper"] == "paper" and records["box"]["protocol"]["td"] == "product"
+    # both protocols plan with one training of each agent: the same plans as training apart
+    from viewplan import pipeline
+    from viewplan.spec import JobSpec
+
+    for method in ("td", "watkins-q"):
+        for protocol in ("paper", "product"):
+            spec = JobSpec(mesh=str(meshes / "box.ply"), cameras="sphere:16", width=64, height=48, episodes=15,
+                           rcc=0.99, method=method, protocol=protocol, jobs=1)
+            result = pipeline.run(spec)
+            key = f"{method}:paper" if protocol == "paper" else method
+            assert (records["box"]["views"][key], records["box"]["sources"][key], records["box"]["histories"][key]) \
+                == (result.plan.n_views, result.plan.source, result.agent.history)
     table = (out / "table.md").read_text()
     header = table.splitlines()[0]
     assert header in ("| | ball | box |", "| | box | ball |") and "Skipped: broken" in table and "**" in table
@@ -48,6 +60,12 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
                  "--out", str(merged)]) == 0
     assert (merged / "table.md").read_text() == table
     assert (merged / "fig7_convergence.png").stat().st_size > 100
+    # --resume keeps the meshes done (the broken one runs again) and leaves their pictures alone
+    stamp = (out / "meshes" / "box_coverage.png").stat().st_mtime_ns
+    before = json.loads((out / "results.json").read_text())
+    assert main([*args, "--resume"]) == 0
+    assert (out / "meshes" / "box_coverage.png").stat().st_mtime_ns == stamp
+    assert json.loads((out / "results.json").read_text()) == before and (out / "table.md").read_text() == table
     # a re-run reuses the cached visibility
     cached = sorted((tmp_path / "cache" / "visibility").iterdir())
     assert main(args) == 0

@@ -335,6 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fig8-time-limit", type=float, default=10.0)
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="each mesh a task on a Ray cluster: host:port, auto, or local (one started here)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the meshes already in OUT/results.json and run the rest")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("bench", help="print speed figures")

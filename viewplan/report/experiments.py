@@ -102,22 +102,30 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
         return res, None
     mesh, cams = vis.mesh, vis.cameras
     res.candidates, res.faces = len(cams), mesh.n_faces
-    plans, agents = {}, {}
+    plans, agents, trained = {}, {}, {}
     for method in args.methods:
         log.status(f"{path.stem}: {method}")
         name, protocol = split_method(method)
         # agents train their whole episode budget here; --time-limit is the exact solver's
         limit = REPORT_AGENT_TIME_LIMIT if name in vmethods.AGENTS else base.time_limit
-        run = pipeline.plan(base.replace(method=name, protocol=protocol, visibility_only=False, time_limit=limit), vis,
-                            log.episode(method) if name in vmethods.AGENTS else None)
-        p = plans[method] = run.plan
+        spec = base.replace(method=name, protocol=protocol, visibility_only=False, time_limit=limit)
+        if name in trained:  # the same agent (same seed and budget) under the other protocol: train once
+            agent, ms = trained[name]
+            p = vmethods.plan(pipeline.instance_of(vis), name, spec.rcc, time_limit=limit, prune_views=spec.prune,
+                              protocol=protocol, trained=(agent, ms))
+        else:
+            run = pipeline.plan(spec, vis, log.episode(method) if name in vmethods.AGENTS else None)
+            p, agent = run.plan, run.agent
+            if name in vmethods.AGENTS:
+                trained[name] = (agent, p.params["ms_per_episode"])
+        plans[method] = p
         res.views[method], res.seconds[method] = p.n_views, p.seconds
         if name in vmethods.AGENTS:
             res.protocol[method] = protocol
             res.ms_per_episode[method] = p.params["ms_per_episode"]
             res.sources[method] = p.source
-            res.histories[method] = list(run.agent.history)
-            agents[method] = run.agent
+            res.histories[method] = list(agent.history)
+            agents[method] = agent
         if method == "exact":
             res.lower_bound, res.lp_bound, res.optimal = p.lower_bound, p.lp_bound, p.optimal
     for rcc in args.fig8_rccs:
@@ -325,15 +333,25 @@ def run(args) -> int:
     for m in args.methods:
         vmethods.parse_method(split_method(m)[0])
     start = time.perf_counter()
-    log = Log(len(paths))
     results = []
+    if getattr(args, "resume", False) and (out / "results.json").exists():  # keep the meshes already done
+        kept = {d["name"]: d for d in json.loads((out / "results.json").read_text()) if not d.get("error")}
+        for k, path in enumerate(paths):
+            if path.stem in kept:
+                d = kept[path.stem]
+                d["by_rcc"] = {float(r): v for r, v in d["by_rcc"].items()}
+                results.append((k, MeshResult(**d)))
+        print(f"report: {len(results)} of {len(paths)} meshes already in {out / 'results.json'}", file=sys.stderr)
+    todo = [k for k in range(len(paths)) if k not in {i for i, _ in results}]
+    log = Log(len(todo))
     if getattr(args, "ray", None):  # each mesh a task; its pictures come back as bytes
         from ..batch import executor_for
 
-        finished = executor_for(args.ray).map(report_one, [(str(p), args) for p in paths])
+        tasks = executor_for(args.ray).map(report_one, [(str(paths[k]), args) for k in todo])
     else:
-        finished = ((k, _report_here(path, args, log, out)) for k, path in enumerate(paths))
-    for k, (record, files) in finished:
+        tasks = ((i, _report_here(paths[k], args, log, out)) for i, k in enumerate(todo))
+    for i, (record, files) in tasks:
+        k = todo[i]
         res = MeshResult(**record)
         for name, data in files.items():
             (out / "meshes").mkdir(exist_ok=True)

@@ -159,14 +159,21 @@ def load_checkpoint(agent: Agent, instance: Instance, method: str, path) -> bool
 def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int | None = None,
                     seed: int | None = None, model=None, progress: bool = False,
                     start: str = "rollout", callback=None, config: Config | None = None,
-                    protocol: str = "product", time_limit: float | None = None, checkpoint=None) -> Plan:
+                    protocol: str = "product", time_limit: float | None = None, checkpoint=None,
+                    trained: tuple[Agent, float] | None = None) -> Plan:
     """Train, then return the best of the policy's plan, the best training episode and greedy
     (``protocol='product'``), or the policy's plan from the start of highest value alone
-    (``'paper'``); ``params['policy_plan']`` keeps the policy's own views (for the learning plots)."""
+    (``'paper'``); ``params['policy_plan']`` keeps the policy's own views (for the learning plots).
+
+    ``trained``: ``(agent, ms per episode)`` of an agent already trained on this instance and RCC
+    (e.g. for the other protocol), planned with as it is."""
     rcc = check_rcc(rcc)
     t0 = time.perf_counter()
-    agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config, time_limit,
-                      checkpoint)
+    if trained is not None:
+        agent, ms = trained
+    else:
+        agent, ms = train(instance, method, rcc, episodes, seed, model, progress, callback, config, time_limit,
+                          checkpoint)
     pviews, plambdas, how = policy_plan(agent, "value" if protocol == "paper" else start)
     candidates = [("policy", pviews, plambdas)]
     g = heuristic(instance, "greedy", rcc)
