@@ -92,3 +92,21 @@ def test_greedy_with_two_views_per_face_takes_the_largest_missing_area_each_step
     inst = instance_from_quads(6, [[0, 1, 2, 3, 4, 5], [0, 1, 2, 3], [0, 1, 2, 3, 4], [4, 5]])
     p = methods.plan(inst, "greedy", 1.0, views_per_face=2)
     assert p.views == [0, 2, 3] and p.coverage == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_implied_rows_match_brute_force(seed):
+    import numpy as np
+    import scipy.sparse as sp
+
+    from viewplan.planners.exact import _dominated_rows
+
+    rng = np.random.default_rng(seed)
+    n_cols = 70 + 40 * seed  # more than one 64-bit word
+    sets = [frozenset(rng.choice(n_cols, size=rng.integers(1, 9), replace=False).tolist()) for _ in range(400)]
+    sets += [frozenset(list(s)[:1]) for s in sets[:20]] + sets[:10]  # subsets of some rows, and duplicates
+    rows = sp.csr_matrix((np.ones(sum(map(len, sets)), dtype=bool),
+                          np.concatenate([sorted(s) for s in sets]), np.cumsum([0] + [len(s) for s in sets])),
+                         shape=(len(sets), n_cols))
+    expected = [any(m < s for m in sets) for s in sets]
+    assert _dominated_rows(rows, chunk=37).tolist() == expected and any(expected)

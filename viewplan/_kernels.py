@@ -168,3 +168,49 @@ def strict_supersets(ef_indptr, ef_faces, face_row, indptr, indices):
                 elif _is_subset(indptr, indices, b, a):
                     out[a] = True
     return out
+
+
+@njit(cache=True)
+def row_bits(indptr, indices, n_cols):
+    """(R, ceil(n_cols / 64)) uint64: each sorted row of a bool CSR matrix as a bit set."""
+    bits = np.zeros((len(indptr) - 1, (n_cols + 63) // 64), dtype=np.uint64)
+    for r in range(len(indptr) - 1):
+        for p in range(indptr[r], indptr[r + 1]):
+            c = indices[p]
+            bits[r, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
+    return bits
+
+
+@njit(cache=True)
+def nonminimal_rows(indptr, indices, bits, order, key, start, stop, head, nxt, out):
+    """Mark ``out[r]`` for the rows ``order[start:stop]`` that strictly contain an earlier, minimal
+    row; the rest join the minimal rows, filed under their column ``key[r]``.
+
+    ``order`` lists the rows by size, so a row's strict subsets all come before it; a subset m of r
+    has ``key[m]`` among r's columns, so only those lists are searched. ``head`` (columns) and ``nxt``
+    (rows) hold the lists between calls, so the work can be split to check a clock in between."""
+    words = bits.shape[1]
+    for t in range(start, stop):
+        r = order[t]
+        size = indptr[r + 1] - indptr[r]
+        found = False
+        for p in range(indptr[r], indptr[r + 1]):
+            m = head[indices[p]]
+            while m >= 0:
+                if indptr[m + 1] - indptr[m] < size:
+                    inside = True
+                    for w in range(words):
+                        if bits[m, w] & ~bits[r, w]:
+                            inside = False
+                            break
+                    if inside:
+                        found = True
+                        break
+                m = nxt[m]
+            if found:
+                break
+        if found:
+            out[r] = True
+        else:
+            nxt[r] = head[key[r]]
+            head[key[r]] = r

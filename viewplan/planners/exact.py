@@ -30,8 +30,7 @@ class Reduced:
     stats: dict
 
 
-def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_000,
-           deadline: float | None = None, k: int = 1) -> Reduced:
+def reduce(instance: Instance, full_cover: bool, deadline: float | None = None, k: int = 1) -> Reduced:
     """Merge identical rows, drop implied rows (set cover only) and dominated views; past
     ``deadline`` (``time.perf_counter()``) the dominance rounds stop (what they found stays valid).
     With ``k`` > 1 views per face neither dominance holds (a dominated view may be needed to reach k),
@@ -56,7 +55,7 @@ def reduce(instance: Instance, full_cover: bool, max_dominance_rows: int = 40_00
             stats["dominance"] = "stopped at the time limit"
             break
         before = (rows.shape[0], len(views))
-        if full_cover and rows.shape[0] <= max_dominance_rows:
+        if full_cover and rows.shape[0]:
             keep = ~_dominated_rows(rows, deadline)
             rows, weights = rows[keep], weights[keep]
         keep_v = ~_dominated_views(rows.T.tocsr(), deadline)
@@ -94,13 +93,29 @@ def _subset_pairs(sets: sp.csr_matrix, chunk: int = 1024, deadline: float | None
         yield i[keep], j[keep]
 
 
-def _dominated_rows(rows: sp.csr_matrix, deadline: float | None = None) -> np.ndarray:
-    """Rows whose view set strictly contains another row's (their constraint is implied)."""
-    size = np.diff(rows.indptr)
-    out = np.zeros(rows.shape[0], dtype=bool)
-    for small, big in _subset_pairs(rows, deadline=deadline):
-        strict = size[small] < size[big]
-        out[big[strict]] = True
+def _dominated_rows(rows: sp.csr_matrix, deadline: float | None = None, chunk: int = 4096) -> np.ndarray:
+    """Rows whose view set strictly contains another row's (their constraint is implied at RCC 1).
+
+    Rows are visited by size and checked, as bit sets, against the minimal rows found so far that
+    hold their rarest view; past ``deadline`` the rest are kept (what was found stays right)."""
+    from .._kernels import nonminimal_rows, row_bits
+
+    indptr, indices = rows.indptr.astype(np.int64), rows.indices.astype(np.int64)
+    n_rows, n_cols = rows.shape
+    size = np.diff(indptr)
+    if n_rows == 0 or size.min() == 0:
+        raise ValueError("every row needs a view")
+    # each row is filed under its rarest view, which keeps the lists short
+    freq = np.bincount(indices, minlength=n_cols)
+    key = np.minimum.reduceat(freq[indices] * n_cols + indices, indptr[:-1]) % n_cols
+    order = np.argsort(size, kind="stable")
+    bits = row_bits(indptr, indices, n_cols)
+    head, nxt = np.full(n_cols, -1, dtype=np.int64), np.full(n_rows, -1, dtype=np.int64)
+    out = np.zeros(n_rows, dtype=bool)
+    for start in range(0, n_rows, chunk):
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        nonminimal_rows(indptr, indices, bits, order, key, start, min(start + chunk, n_rows), head, nxt, out)
     return out
 
 
