@@ -43,13 +43,16 @@ def edge_view_masks(face_edges, ef_indptr, ef_faces, seen_indptr, seen_rows, ve_
 
 @njit(cache=True, inline="always")
 def _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths, ef_indptr, ef_faces,
-                 seen_indptr, seen_rows, ve_indptr, ve_rows, masks, popcount, delta_length, ptr, before, after):
+                 seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split, popcount, delta_length, ptr, before,
+                 after):
     """Move edge e's boundary contributions from before to after covering the new faces;
     returns the change of the cover's own boundary length.
 
     A candidate v's union X ∪ F_v covers ``c + k`` faces of e, k being the uncovered faces of e
     that v sees: the bits of v's mask over e's uncovered faces or, on edges with many faces, a
-    walk of e's candidate list beside each face's (sorted) view list.
+    walk of e's candidate list beside each face's (sorted) view list. Candidates that see every
+    face of e (from ``split[e]`` on) always cover all of it, so their term changes only when the
+    cover's own boundary on e does: inside a newly covered patch they are skipped.
     """
     n, length = edge_face_count[e], edge_lengths[e]
     lo, hi = ef_indptr[e], ef_indptr[e + 1]
@@ -71,7 +74,7 @@ def _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths,
         before[k] = length * (_boundary(c0 + k, n) - b0)
         after[k] = length * (_boundary(c1 + k, n) - b1)
     if hi - lo <= MASK_FACES:
-        for p in range(ve_indptr[e], ve_indptr[e + 1]):
+        for p in range(ve_indptr[e], split[e] if b0 == b1 else ve_indptr[e + 1]):
             m = masks[p]
             delta_length[ve_rows[p]] += after[popcount[m & open_after]] - before[popcount[m & open_before]]
     else:
@@ -95,14 +98,14 @@ def _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths,
 
 @njit(cache=True)
 def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, edge_counts, covered, is_new,
-                ef_indptr, ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks,
-                gain, overlap, fresh, delta_length, edge_mark):
+                ef_indptr, ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split,
+                gain, overlap, delta_length, edge_mark):
     """Mark faces ``new`` covered and update every per-candidate quantity; returns ΔL of the cover.
 
     ``seen_indptr/seen_rows`` is the views x faces matrix in CSC (view lists per face, sorted),
-    ``ve_indptr/ve_rows`` the candidates seeing some face of each edge (sorted), ``ef_*`` the
-    faces of each edge, ``masks`` from :func:`edge_view_masks`; ``is_new`` (F,) and ``edge_mark``
-    (E,) are all-zero scratch.
+    ``ve_indptr/ve_rows/masks/split`` the candidates seeing some face of each edge with their
+    masks (:attr:`viewplan.coverage.Instance.edge_candidates`), ``ef_*`` the faces of each edge;
+    ``is_new`` (F,) and ``edge_mark`` (E,) are all-zero scratch.
     """
     touched = np.empty(3 * len(new), dtype=np.int64)
     n_touched = 0
@@ -122,7 +125,7 @@ def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, edge
     for t in range(n_touched):
         e = touched[t]
         d_cover += _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths, ef_indptr,
-                                ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, _POPCOUNT,
+                                ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split, _POPCOUNT,
                                 delta_length, ptr, before, after)
         edge_mark[e] = 0
     for f in new:  # gains and overlaps per candidate
@@ -132,7 +135,6 @@ def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, edge
             v = seen_rows[p]
             gain[v] -= face_areas[f]
             overlap[v] += 1
-            fresh[v] -= 1
     return d_cover
 
 

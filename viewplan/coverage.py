@@ -159,6 +159,30 @@ class Instance:
                                       k.indices.astype(np.int64)))
 
     @cached_property
+    def view_sizes(self) -> np.ndarray:
+        """(V,) int64 faces each candidate sees."""
+        return frozen(np.diff(self.seen.indptr).astype(np.int64))
+
+    @cached_property
+    def edge_candidates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The cover kernel's view of :attr:`view_edges`: per edge, the candidates that see only
+        some of its faces (ascending), then those that see all of them (ascending), with their
+        masks; ``split`` (E,) is where the second group starts. Edges with more faces than a mask
+        holds keep one ascending group (``split`` at its end).
+
+        Returns (nnz,) int32 candidates, (nnz,) uint8 masks, (E,) int64 split positions."""
+        from ._kernels import MASK_FACES
+
+        k, masks = self.view_edges, self.edge_view_masks
+        n = self.mesh.edge_face_count
+        cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
+        narrow = n[cols] <= MASK_FACES
+        full = narrow & (masks.astype(np.int64) == (1 << np.minimum(n[cols], MASK_FACES)) - 1)
+        order = np.lexsort((k.indices, full, cols))
+        split = k.indptr[:-1].astype(np.int64) + np.bincount(cols[~full], minlength=k.shape[1])
+        return frozen(k.indices[order].astype(np.int32)), frozen(masks[order]), frozen(split)
+
+    @cached_property
     def initial(self) -> dict:
         """Per-candidate arrays of the empty cover state, computed once and copied per reset."""
         mesh, k = self.mesh, self.view_edges
@@ -168,7 +192,6 @@ class Instance:
         return {
             "delta_length": np.bincount(k.indices, contrib, minlength=self.n_views),
             "gain": np.asarray(self.seen @ mesh.face_areas).ravel(),
-            "fresh": np.diff(self.seen.indptr).astype(np.int64),
         }
 
     def state(self) -> CoverState:
@@ -195,7 +218,7 @@ class CoverState:
         self.chosen: list[int] = []
         self.overlap = np.zeros(instance.n_views, dtype=np.int64)
         start = instance.initial
-        self.gain, self.fresh = start["gain"].copy(), start["fresh"].copy()
+        self.gain = start["gain"].copy()
         self.delta_length = start["delta_length"].copy()
         self._edge_mark = np.zeros(len(mesh.edges), dtype=np.int8)
         self._face_mark = np.zeros(mesh.n_faces, dtype=np.int8)
@@ -209,7 +232,12 @@ class CoverState:
         out._edge_mark, out._face_mark = self._edge_mark, self._face_mark  # all-zero scratch between calls
         return out
 
-    _ARRAYS = ("covered", "edge_counts", "overlap", "gain", "fresh", "delta_length")
+    _ARRAYS = ("covered", "edge_counts", "overlap", "gain", "delta_length")
+
+    @property
+    def fresh(self) -> np.ndarray:
+        """(V,) int64 faces each candidate would newly cover."""
+        return self.instance.view_sizes - self.overlap
 
     @property
     def nbytes(self) -> int:
@@ -252,9 +280,10 @@ class CoverState:
         self.area += float(mesh.face_areas[new].sum())
         mc, ve = inst.seen_csc, inst.view_edges
         ef_indptr, ef_faces = inst.edge_faces
+        rows, masks, split = inst.edge_candidates
         self.length += cover_faces(new, mesh.face_areas, mesh.face_edges, mesh.edge_lengths, mesh.edge_face_count,
                                    self.edge_counts, self.covered, self._face_mark, ef_indptr, ef_faces,
-                                   mc.indptr, mc.indices, ve.indptr, ve.indices, inst.edge_view_masks,
-                                   self.gain, self.overlap, self.fresh, self.delta_length, self._edge_mark)
+                                   mc.indptr, mc.indices, ve.indptr, rows, masks, split,
+                                   self.gain, self.overlap, self.delta_length, self._edge_mark)
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
         return new
