@@ -40,10 +40,7 @@ def reduce(instance: Instance, full_cover: bool, deadline: float | None = None, 
     cols = instance.seen_csc[:, faces].T.tocsr()  # (F_U, V) views seeing each face
     cols.sort_indices()
     stats = {"faces": len(faces), "views": instance.n_views}
-    keys = [cols.indices[cols.indptr[i]:cols.indptr[i + 1]].tobytes() for i in range(cols.shape[0])]
-    _, first, inverse = np.unique(np.array(keys, dtype=object), return_index=True, return_inverse=True)
-    rows = cols[first]
-    weights = np.bincount(inverse, mesh.face_areas[faces], minlength=len(first))
+    rows, weights, inverse = _merge_identical(cols, mesh.face_areas[faces])
     stats["distinct_rows"] = rows.shape[0]
     if full_cover and k == 1:  # neighbouring faces have nearly equal view sets: cheap implied rows first
         keep = ~_neighbour_implied(instance, faces, inverse, rows)
@@ -60,10 +57,21 @@ def reduce(instance: Instance, full_cover: bool, deadline: float | None = None, 
             rows, weights = rows[keep], weights[keep]
         keep_v = ~_dominated_views(rows.T.tocsr(), deadline)
         rows, views = rows[:, keep_v].tocsr(), views[keep_v]
+        if not keep_v.all():  # rows that differed only in dropped views are one class now
+            rows, weights, _ = _merge_identical(rows, weights)
         if (rows.shape[0], len(views)) == before:
             break
     stats.update(rows=rows.shape[0], kept_views=len(views))
     return Reduced(rows, weights, views, stats)
+
+
+def _merge_identical(rows: sp.csr_matrix, weights: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+    """One row per distinct view set, weighted by the sum of its members; and each input row's class."""
+    rows = rows.tocsr()
+    rows.sort_indices()
+    keys = [rows.indices[rows.indptr[i]:rows.indptr[i + 1]].tobytes() for i in range(rows.shape[0])]
+    _, first, inverse = np.unique(np.array(keys, dtype=object), return_index=True, return_inverse=True)
+    return rows[first], np.bincount(inverse, weights, minlength=len(first)), inverse
 
 
 def _neighbour_implied(instance: Instance, faces: np.ndarray, inverse: np.ndarray, rows: sp.csr_matrix) -> np.ndarray:

@@ -55,7 +55,7 @@ def rollout(agent: Agent, start: int) -> tuple[list[int], list[float]]:
     views, lambdas = [int(start)], []
     while not env.terminal(s):
         if isinstance(agent, TD):
-            s_next, a, view = agent.best_successor(s)
+            s_next, a, view, _ = agent.best_successor(s)
         else:
             a = agent.greedy_action(s)
             s_next, view = env.step(s, a)

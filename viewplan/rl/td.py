@@ -14,12 +14,13 @@ class TD(Agent):
     def v(self, s) -> float:
         return self.net.value(self.x(s))
 
-    def best_successor(self, s) -> tuple[tuple, int, int]:
+    def best_successor(self, s) -> tuple[tuple, int, int, float]:
         """argmax over S = {s ∪ NBV(λ) : λ ∈ Λ} of v(s'); ties to the first λ.
-        Returns the successor, the index of its λ, and the view it adds."""
+        Returns the successor, the index of its λ, the view it adds, and its value."""
         successors = [self.env.step(s, a) for a in range(len(self.config.lambdas))]
-        k = int(np.argmax([self.v(t) for t, _ in successors]))
-        return successors[k][0], k, successors[k][1]
+        values = [self.v(t) for t, _ in successors]
+        k = int(np.argmax(values))
+        return successors[k][0], k, successors[k][1], values[k]
 
     def episode(self) -> None:
         cfg, env, net = self.config, self.env, self.net
@@ -32,11 +33,11 @@ class TD(Agent):
             if env.terminal(s):
                 e.apply(cfg.learning_rate * delta)
                 break
-            s_next, k, view = self.best_successor(s)  # s <- argmax_{s' ∈ S} v(s')
+            s_next, k, view, value = self.best_successor(s)  # s <- argmax_{s' ∈ S} v(s')
             views.append(view)
             lambdas.append(cfg.lambdas[k])
             s = s_next
-            delta += self.v(s)  # δ <- δ + v(s)
+            delta += value  # δ <- δ + v(s), the value just compared (θ has not changed since)
             e.apply(cfg.learning_rate * delta)
             e.decay(cfg.trace)  # e <- μ_e e
         self.finish_episode(views, lambdas)
