@@ -66,3 +66,9 @@ def test_an_unreachable_ray_address_fails_fast(tmp_path):
                         "--ray", "127.0.0.1:1", *SMALL], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "ray:" in r.stderr, r.stderr  # no cluster there, or no ray extra installed
     assert not (tmp_path / "v.npz").exists()
+
+
+def test_serve_with_an_unreachable_ray_address_fails_fast(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "viewplan_server", "--address", "127.0.0.1:0", "--data-dir",
+                        str(tmp_path / "data"), "--ray", "127.0.0.1:1"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "ray:" in r.stderr and "Traceback" not in r.stderr, r.stderr
