@@ -109,15 +109,7 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
         # agents train their whole episode budget here; --time-limit is the exact solver's
         limit = REPORT_AGENT_TIME_LIMIT if name in vmethods.AGENTS else base.time_limit
         spec = base.replace(method=name, protocol=protocol, visibility_only=False, time_limit=limit)
-        if name in trained:  # the same agent (same seed and budget) under the other protocol: train once
-            agent, ms = trained[name]
-            p = vmethods.plan(pipeline.instance_of(vis), name, spec.rcc, time_limit=limit, prune_views=spec.prune,
-                              protocol=protocol, trained=(agent, ms))
-        else:
-            run = pipeline.plan(spec, vis, log.episode(method) if name in vmethods.AGENTS else None)
-            p, agent = run.plan, run.agent
-            if name in vmethods.AGENTS:
-                trained[name] = (agent, p.params["ms_per_episode"])
+        p, agent = _plan(spec, vis, trained, log.episode(method) if name in vmethods.AGENTS else None)
         plans[method] = p
         res.views[method], res.seconds[method] = p.n_views, p.seconds
         if name in vmethods.AGENTS:
@@ -129,7 +121,7 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
         if method == "exact":
             res.lower_bound, res.lp_bound, res.optimal = p.lower_bound, p.lp_bound, p.optimal
     for rcc in args.fig8_rccs:
-        row = {}
+        row, trained = {}, {}
         for method in args.methods:
             if rcc == res.rcc:
                 row[method] = res.views[method]
@@ -139,10 +131,24 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
             limit = REPORT_AGENT_TIME_LIMIT if name in vmethods.AGENTS else args.fig8_time_limit
             spec = base.replace(method=name, protocol=protocol, rcc=rcc, visibility_only=False,
                                 episodes=args.fig8_episodes, time_limit=limit)
-            row[method] = pipeline.plan(spec, vis).plan.n_views
+            row[method] = _plan(spec, vis, trained)[0].n_views
         res.by_rcc[rcc] = row
     best = min(plans.values(), key=lambda p: p.n_views)
     return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy"), "agents": agents}
+
+
+def _plan(spec, vis, trained: dict, progress=None):
+    """(plan, agent or None) of one report row. An agent already trained at this RCC under the
+    other protocol (same seed and budget, so the same agent) is planned with again, not retrained;
+    ``trained`` maps agent names to ``(agent, ms per episode)``."""
+    if spec.method in trained:
+        p = vmethods.plan(pipeline.instance_of(vis), spec.method, spec.rcc, time_limit=spec.time_limit,
+                          prune_views=spec.prune, protocol=spec.protocol, trained=trained[spec.method])
+        return p, trained[spec.method][0]
+    run = pipeline.plan(spec, vis, progress)
+    if spec.method in vmethods.AGENTS:
+        trained[spec.method] = (run.agent, run.plan.params["ms_per_episode"])
+    return run.plan, run.agent
 
 
 def _report_here(path: Path, args, log, out: Path) -> tuple[dict, dict]:
