@@ -104,6 +104,9 @@ class RayManager(threading.Thread):
 
         stored = StoredJob.from_dict(job["spec"])
         meta = self.store.get_mesh(stored.mesh_id)
+        if meta is None:
+            self.store.finish(job["id"], st.FAILED, f"mesh {stored.mesh_id} is gone")
+            return
         try:
             mesh = vm.load(self.store.mesh_path(stored.mesh_id, meta["filename"]), name=meta["filename"])
         except InvalidInputError as exc:
