@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import importlib.util
 import os
 import shutil
 import signal
@@ -35,6 +36,8 @@ class RayExecutor:
 
     def __init__(self, address: str, connect_timeout: float = 5.0):
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        if importlib.util.find_spec("ray") is None:  # checked without importing: Ray reads its variables once
+            raise InvalidInputError("needs the ray extra: pip install 'viewplan[ray]'", "ray")
         if address == "local":  # a loopback cluster of this machine's cores, for this process's lifetime
             stack = contextlib.ExitStack()
             address = stack.enter_context(local_cluster(nodes=1, cpus_per_node=os.cpu_count() or 1))
@@ -43,10 +46,7 @@ class RayExecutor:
             _check_reachable(address, connect_timeout)
             if _is_loopback(address.rpartition(":")[0]):
                 os.environ.update(LOOPBACK_ENV)  # this driver's servers stay on loopback too
-        try:
-            import ray
-        except ImportError:
-            raise InvalidInputError("needs the ray extra: pip install 'viewplan[ray]'", "ray") from None
+        import ray
 
         if not ray.is_initialized():
             try:
