@@ -127,7 +127,7 @@ class RayManager(threading.Thread):
             return
         except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
                 ray.exceptions.ObjectLostError, ray.exceptions.LocalRayletDiedError):
-            self._requeue(job_id)
+            self.store.requeue(job_id, "its Ray worker or node was lost")
             return
         except ray.exceptions.RayTaskError:
             import traceback
@@ -138,17 +138,6 @@ class RayManager(threading.Thread):
         if vis is not None:
             vv.save(vis, self.store.visibility_path(job_id))
         self.store.finish(job_id, state, error, result=result)
-
-    def _requeue(self, job_id: str) -> None:
-        job = self.store.get_job(job_id)
-        if job is None or job["state"] != st.RUNNING:
-            return
-        if job["cancel"]:
-            self.store.finish(job_id, st.CANCELLED, "cancelled by request")
-        elif job["attempts"] >= st.MAX_ATTEMPTS:
-            self.store.finish(job_id, st.FAILED, f"its Ray worker was lost {job['attempts']} times")
-        else:
-            self.store.requeue(job_id, "re-queued: its Ray worker or node was lost")
 
     def _cancels(self) -> None:
         for job_id, (ref, cancel_seen) in list(self._running.items()):

@@ -30,6 +30,22 @@ CREATE INDEX IF NOT EXISTS jobs_state ON jobs(state, created);
 """
 
 
+def _interrupted(db: sqlite3.Connection, row, cause: str) -> None:
+    """A running job whose run was cut short by ``cause``: a cancelled one ends cancelled, one cut
+    short MAX_ATTEMPTS times fails, any other goes back to the queue. ``updated`` moves, so that
+    watchers see the change."""
+    now = time.time()
+    if row["cancel"]:
+        db.execute("UPDATE jobs SET state = ?, error = 'cancelled by request', updated = ? WHERE id = ?",
+                   (CANCELLED, now, row["id"]))
+    elif row["attempts"] >= MAX_ATTEMPTS:
+        db.execute("UPDATE jobs SET state = ?, error = ?, updated = ? WHERE id = ?",
+                   (FAILED, f"interrupted {row['attempts']} times ({cause})", now, row["id"]))
+    else:
+        db.execute("UPDATE jobs SET state = ?, progress = ?, error = ?, updated = ? WHERE id = ?",
+                   (QUEUED, json.dumps({"stage": "queued"}), f"re-queued: {cause}", now, row["id"]))
+
+
 def atomic_write(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
@@ -202,11 +218,16 @@ class Store:
             db.execute("COMMIT")
         return self.get_job(job_id)
 
-    def requeue(self, job_id: str, reason: str) -> None:
-        """A running job goes back to the queue (its attempt stays counted)."""
+    def requeue(self, job_id: str, cause: str) -> None:
+        """A running job whose worker was lost (``cause``) ends or goes back to the queue, as after
+        a crash (:meth:`recover`): the attempt counts."""
         with self._connect() as db:
-            db.execute("UPDATE jobs SET state = ?, progress = ?, error = ?, updated = ? WHERE id = ? AND state = ?",
-                       (QUEUED, json.dumps({"stage": "queued"}), reason, time.time(), job_id, RUNNING))
+            db.execute("BEGIN IMMEDIATE")
+            row = db.execute("SELECT id, attempts, cancel FROM jobs WHERE id = ? AND state = ?",
+                             (job_id, RUNNING)).fetchone()
+            if row is not None:
+                _interrupted(db, row, cause)
+            db.execute("COMMIT")
 
     def recover(self, graceful: bool = False) -> list[str]:
         """Running jobs go back to the queue. After a crash an attempt counts, and a job fails after
@@ -219,17 +240,8 @@ class Store:
                     db.execute("UPDATE jobs SET state = ?, progress = ?, attempts = MAX(attempts - 1, 0), error = ? "
                                "WHERE id = ?", (QUEUED, json.dumps({"stage": "queued"}),
                                                 "re-queued: the server restarted", row["id"]))
-                elif row["cancel"]:
-                    db.execute("UPDATE jobs SET state = ?, error = 'cancelled by request' WHERE id = ?",
-                               (CANCELLED, row["id"]))
-                elif row["attempts"] >= MAX_ATTEMPTS:
-                    db.execute("UPDATE jobs SET state = ?, error = ? WHERE id = ?",
-                               (FAILED, f"interrupted {row['attempts']} times (server stopped while running)",
-                                row["id"]))
                 else:
-                    db.execute("UPDATE jobs SET state = ?, progress = ?, error = ? WHERE id = ?",
-                               (QUEUED, json.dumps({"stage": "queued"}),
-                                "re-queued: the server stopped while this job ran", row["id"]))
+                    _interrupted(db, row, "the server stopped while this job ran")
                 notes.append(row["id"])
             db.execute("COMMIT")
         return notes
