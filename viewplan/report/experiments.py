@@ -151,19 +151,13 @@ def _plan(spec, vis, trained: dict, progress=None):
     return run.plan, run.agent
 
 
-def _report_here(path: Path, args, log, out: Path) -> tuple[dict, dict]:
-    res, ctx = run_mesh(path, args, log)
-    if ctx is not None:
-        write_pictures(out, res, ctx)
-    return dict(res.__dict__), {}
-
-
-def report_one(path: str, args) -> tuple[dict, dict[str, bytes]]:
+def report_one(path: str, args, log=None) -> tuple[dict, dict[str, bytes]]:
     """One mesh of the report as a plain function an executor can ship (a Ray task): its record
-    (the fields of :class:`MeshResult`) and its pictures, ``file name -> bytes``."""
+    (the fields of :class:`MeshResult`) and its pictures, ``file name -> bytes``. ``log``: progress
+    bars here (none in a task)."""
     import tempfile
 
-    res, ctx = run_mesh(Path(path), args, Quiet())
+    res, ctx = run_mesh(Path(path), args, log or Quiet())
     files = {}
     if ctx is not None:
         with tempfile.TemporaryDirectory(prefix="vpreport-") as tmp:
@@ -341,12 +335,8 @@ def run(args) -> int:
     start = time.perf_counter()
     results = []
     if getattr(args, "resume", False) and (out / "results.json").exists():  # keep the meshes already done
-        kept = {d["name"]: d for d in json.loads((out / "results.json").read_text()) if not d.get("error")}
-        for k, path in enumerate(paths):
-            if path.stem in kept:
-                d = kept[path.stem]
-                d["by_rcc"] = {float(r): v for r, v in d["by_rcc"].items()}
-                results.append((k, MeshResult(**d)))
+        kept = {r.name: r for r in load_results(out / "results.json") if not r.error}
+        results = [(k, kept[path.stem]) for k, path in enumerate(paths) if path.stem in kept]
         print(f"report: {len(results)} of {len(paths)} meshes already in {out / 'results.json'}", file=sys.stderr)
     todo = [k for k in range(len(paths)) if k not in {i for i, _ in results}]
     log = Log(len(todo))
@@ -355,7 +345,7 @@ def run(args) -> int:
 
         tasks = executor_for(args.ray).map(report_one, [(str(paths[k]), args) for k in todo])
     else:
-        tasks = ((i, _report_here(paths[k], args, log, out)) for i, k in enumerate(todo))
+        tasks = ((i, report_one(str(paths[k]), args, log)) for i, k in enumerate(todo))
     for i, (record, files) in tasks:
         k = todo[i]
         res = MeshResult(**record)
@@ -390,17 +380,24 @@ def merge(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     results, seen = [], set()
     for path in args.from_results:
-        for d in json.loads(Path(path).read_text()):
-            if d["name"] in seen:
-                continue
-            seen.add(d["name"])
-            d["by_rcc"] = {float(k): v for k, v in d["by_rcc"].items()}
-            results.append(MeshResult(**d))
+        for r in load_results(path):
+            if r.name not in seen:
+                seen.add(r.name)
+                results.append(r)
     (out / "results.json").write_text(json.dumps([_public(r) for r in results], indent=1))
     write_table(out, results, args.methods)
     write_figures(out, results, args.methods)
     print(f"report: merged {len(results)} meshes from {len(args.from_results)} files -> {out}/table.md")
     return 0
+
+
+def load_results(path) -> list[MeshResult]:
+    """The records of a saved ``results.json`` (the inverse of :func:`_public`)."""
+    out = []
+    for d in json.loads(Path(path).read_text()):
+        d["by_rcc"] = {float(k): v for k, v in d["by_rcc"].items()}
+        out.append(MeshResult(**d))
+    return out
 
 
 def _public(r: MeshResult) -> dict:
