@@ -164,6 +164,11 @@ class Instance:
         return frozen(np.diff(self.seen.indptr).astype(np.int64))
 
     @cached_property
+    def view_areas(self) -> np.ndarray:
+        """(V,) float64 area each candidate sees."""
+        return frozen(np.asarray(self.seen @ self.mesh.face_areas).ravel())
+
+    @cached_property
     def edge_candidates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The cover kernel's view of :attr:`view_edges`: per edge, the candidates that see only
         some of its faces (ascending), then those that see all of them (ascending), with their
@@ -191,7 +196,7 @@ class Instance:
         contrib = mesh.edge_lengths[cols] * on_boundary(counts, mesh.edge_face_count[cols])
         return {
             "delta_length": np.bincount(k.indices, contrib, minlength=self.n_views),
-            "gain": np.asarray(self.seen @ mesh.face_areas).ravel(),
+            "gain": self.view_areas,
         }
 
     def state(self) -> CoverState:

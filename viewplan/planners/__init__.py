@@ -54,7 +54,7 @@ def heuristic(instance: Instance, method: str, rcc: float) -> Plan:
     elif name == "multistart-greedy":
         # NBV(0) from every single-view start, as the agents' rollouts do: separates what the
         # agents gain from choosing λ from what they gain from choosing the start
-        state, lambdas, trace = greedy.multistart(instance, rcc, np.flatnonzero(np.diff(instance.seen.indptr) > 0))
+        state, lambdas, trace = greedy.multistart(instance, rcc, np.flatnonzero(instance.view_sizes > 0))
     else:
         raise InvalidInputError(f"{method!r} is not a greedy-family method", "method")
     return Plan(method=method, views=list(state.chosen), coverage=state.coverage, rcc=rcc,

@@ -60,7 +60,7 @@ def beam(instance: Instance, rcc: float, width: int, deadline: float, lambdas=(0
     """Breadth-first over λ sequences keeping the ``width`` states of largest covered area per
     depth (distinct view sets), from the ``width`` single views of largest area; the first state
     to meet the RCC is a plan with the fewest views any kept sequence reaches."""
-    areas = np.asarray(instance.seen @ instance.mesh.face_areas).ravel()
+    areas = instance.view_areas
     starts = [int(v) for v in np.argsort(-areas, kind="stable")[:width] if areas[v] > 0]
     layer = []
     for v in starts:
@@ -93,7 +93,7 @@ def beam(instance: Instance, rcc: float, width: int, deadline: float, lambdas=(0
 
 def multistart(instance: Instance, rcc: float, deadline: float) -> list[int] | None:
     """NBV(0) from single-view starts, largest area first (the deadline may cut the list short)."""
-    areas = np.asarray(instance.seen @ instance.mesh.face_areas).ravel()
+    areas = instance.view_areas
     found = greedy.multistart(instance, rcc, np.argsort(-areas, kind="stable")[: int((areas > 0).sum())], deadline)
     return list(found[0].chosen) if found and meets(found[0].coverage, rcc) else None
 

@@ -40,7 +40,7 @@ class ViewPlanningEnv:
     def __init__(self, instance: Instance, rcc: float, lambdas=(0.0, 1.0), snapshot_bytes: int = SNAPSHOT_BYTES):
         self.instance, self.rcc, self.lambdas = instance, rcc, tuple(float(x) for x in lambdas)
         self.n_views = instance.n_views
-        self.starts = np.flatnonzero(np.diff(instance.seen.indptr) > 0)
+        self.starts = np.flatnonzero(instance.view_sizes > 0)
         self._next: dict[State, list] = {}  # state -> (view, successor) per action (None until computed)
         self._terminal: dict[State, bool] = {}
         self._parent: dict[State, tuple[State, int]] = {}  # how a state was first reached
