@@ -94,7 +94,7 @@ def bench_nbv(args) -> int:
 
     inst = _instance(args)
     t = time.perf_counter()
-    inst.edge_view_masks  # noqa: B018 -- one-off precomputation (edge incidence), timed on its own
+    inst.edge_candidates  # noqa: B018 -- one-off precomputation (edge incidence), timed on its own
     setup = time.perf_counter() - t
     state = inst.state()
     steps, score_s, add_s = 0, 0.0, 0.0

@@ -149,14 +149,6 @@ class Instance:
         np.cumsum(np.bincount(edges, minlength=len(mesh.edges)), out=indptr[1:])
         return frozen(indptr), frozen(faces[order].astype(np.int64))
 
-    @cached_property
-    def edge_view_masks(self) -> np.ndarray:
-        """(nnz(view_edges),) uint8: which of its edge's faces each (candidate, edge) pair sees."""
-        ef_indptr, ef_faces = self.edge_faces
-        m, k = self.seen_csc, self.view_edges
-        return frozen(edge_view_masks(self.mesh.face_edges, ef_indptr, ef_faces, m.indptr.astype(np.int64),
-                                      m.indices.astype(np.int64), k.indptr.astype(np.int64),
-                                      k.indices.astype(np.int64)))
 
     @cached_property
     def view_sizes(self) -> np.ndarray:
@@ -175,10 +167,15 @@ class Instance:
         masks; ``split`` (E,) is where the second group starts. Edges with more faces than a mask
         holds keep one ascending group (``split`` at its end).
 
+        A mask has bit i set when the candidate sees the edge's i-th face (:attr:`edge_faces`).
+
         Returns (nnz,) int32 candidates, (nnz,) uint8 masks, (E,) int64 split positions."""
         from ._kernels import MASK_FACES
 
-        k, masks = self.view_edges, self.edge_view_masks
+        ef_indptr, ef_faces = self.edge_faces
+        m, k = self.seen_csc, self.view_edges
+        masks = edge_view_masks(self.mesh.face_edges, ef_indptr, ef_faces, m.indptr.astype(np.int64),
+                                m.indices.astype(np.int64), k.indptr.astype(np.int64), k.indices.astype(np.int64))
         n = self.mesh.edge_face_count
         cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
         narrow = n[cols] <= MASK_FACES

@@ -75,7 +75,7 @@ def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
     print(f"{instance.mesh.name}: {instance.mesh.n_faces} faces, {instance.n_views} candidates, {episodes} episodes "
           f"per agent, RCC {rcc}")
     t = time.perf_counter()
-    instance.edge_view_masks  # noqa: B018 -- once per instance
+    instance.edge_candidates  # noqa: B018 -- once per instance
     print(f"setup (edge incidence and masks, once per instance): {time.perf_counter() - t:.2f} s")
     steady_from = min(200, episodes // 2)
     for method in ("sarsa", "watkins-q", "td"):
