@@ -156,15 +156,17 @@ def test_incremental_state_on_a_wide_non_manifold_edge(seed):
         assert state.length == pytest.approx(cov.boundary_length(m, state.covered), abs=1e-9)
 
 
-def test_a_copied_state_goes_on_like_the_original():
+@pytest.mark.parametrize("how", ["copy", "snapshot"])
+def test_a_copied_state_goes_on_like_the_original(how):
     inst, _ = random_instance(3)
     a = inst.state()
     a.add(0)
-    b = a.copy()
+    b = a.copy() if how == "copy" else cov.CoverState.restore(inst, a.snapshot())
     a.add(1)
     b.add(1)
-    for name in ("covered", "edge_counts", "gain", "overlap", "fresh", "delta_length"):
+    for name in ("covered", "gain", "overlap", "fresh", "delta_length", "chosen"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert (a.area, a.length) == (b.area, b.length)
     b.add(2)
     assert not np.array_equal(a.covered, b.covered)  # independent arrays
 

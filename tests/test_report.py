@@ -19,13 +19,15 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
     out = tmp_path / "out"
     args = ["report", str(meshes), "--out", str(out), "--cameras", "sphere:16", "--width", "64", "--height", "48",
             "--episodes", "15", "--fig8-rccs", "1.0", "0.9", "--fig8-episodes", "5", "--time-limit", "5",
-            "--paper-rcc"]
+            "--paper-rcc", "--episodes-for", "ball=25"]
+    assert main([*args[:-2], "--episodes-for", "ball"]) == 2
     assert main(args) == 0
     import json
 
     records = {r["name"]: r for r in json.loads((out / "results.json").read_text())}
     assert records["box"]["rcc"] == 0.99 and records["ball"]["rcc"] == 1.0
     assert records["box"]["episodes"] == 15 and records["box"]["visibility"] == "surface"
+    assert records["ball"]["episodes"] == 25 and len(records["ball"]["histories"]["td"]) == 25
     assert records["box"]["protocol"]["td:paper"] == "paper" and records["box"]["protocol"]["td"] == "product"
     # both protocols plan with one training of each agent: the same plans as training apart
     from viewplan import pipeline

@@ -97,6 +97,23 @@ def test_memoised_transitions_hit_the_cache():
     assert 0.5 < p.params["nbv_cache_hit_rate"] <= 1.0
 
 
+def test_a_shared_memo_changes_nothing_but_speed():
+    """Transitions are memoised once per instance for every agent and RCC. What SARSA left there
+    at RCC 1.0 must not change TD's training at 0.7 (terminal states differ between the two)."""
+    def td(inst):
+        return planning.train(inst, "td", 0.7, episodes=40, seed=3)[0]
+
+    alone = td(random_instance(5, views=12))
+    shared = random_instance(5, views=12)
+    planning.train(shared, "sarsa", 1.0, episodes=40, seed=1)
+    after = td(shared)
+    assert after.env.memo is planning.make_agent(shared, "sarsa", 0.5, Config()).env.memo
+    assert planners.heuristic(shared, "greedy", 1.0).n_views > planners.heuristic(shared, "greedy", 0.7).n_views
+    assert after.history == alone.history
+    assert np.array_equal(after.net.theta, alone.net.theta)
+    assert after.env.misses < alone.env.misses
+
+
 def test_plots_are_written(tmp_path):
     import viewplan
     from viewplan import mesh as vm

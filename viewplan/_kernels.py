@@ -42,7 +42,7 @@ def edge_view_masks(face_edges, ef_indptr, ef_faces, seen_indptr, seen_rows, ve_
 
 
 @njit(cache=True, inline="always")
-def _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths, ef_indptr, ef_faces,
+def _update_edge(e, covered, is_new, edge_face_count, edge_lengths, ef_indptr, ef_faces,
                  seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split, popcount, delta_length, ptr, before,
                  after):
     """Move edge e's boundary contributions from before to after covering the new faces;
@@ -56,18 +56,19 @@ def _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths,
     """
     n, length = edge_face_count[e], edge_lengths[e]
     lo, hi = ef_indptr[e], ef_indptr[e + 1]
-    open_before, open_after, c0 = 0, 0, edge_counts[e]
-    c1 = c0
-    for i in range(lo, hi):
+    open_before, open_after, c0, k_new = 0, 0, 0, 0
+    for i in range(lo, hi):  # the covered count is read off the faces, so no state stores it
         f = ef_faces[i]
         bit = 1 << (i - lo) if i - lo < MASK_FACES else 0
         if is_new[f]:
             open_before |= bit
-            c1 += 1
-        elif not covered[f]:
+            k_new += 1
+        elif covered[f]:
+            c0 += 1
+        else:
             open_before |= bit
             open_after |= bit
-    edge_counts[e] = c1
+    c1 = c0 + k_new
     b0, b1 = _boundary(c0, n), _boundary(c1, n)
     # the candidate's contribution for each k, before and after: few values, no branches below
     for k in range(hi - lo + 1):
@@ -97,7 +98,7 @@ def _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths,
 
 
 @njit(cache=True)
-def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, edge_counts, covered, is_new,
+def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, covered, is_new,
                 ef_indptr, ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split,
                 gain, overlap, delta_length, edge_mark):
     """Mark faces ``new`` covered and update every per-candidate quantity; returns ΔL of the cover.
@@ -124,7 +125,7 @@ def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, edge
     d_cover = 0.0
     for t in range(n_touched):
         e = touched[t]
-        d_cover += _update_edge(e, covered, is_new, edge_counts, edge_face_count, edge_lengths, ef_indptr,
+        d_cover += _update_edge(e, covered, is_new, edge_face_count, edge_lengths, ef_indptr,
                                 ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split, _POPCOUNT,
                                 delta_length, ptr, before, after)
         edge_mark[e] = 0

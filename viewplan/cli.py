@@ -330,6 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="planning methods; AGENT:paper plans with the paper's protocol")
     p.add_argument("--paper-rcc", action="store_true",
                    help="RCC 0.99 for the paper's first group of objects, 1.0 for the rest (MANIFEST.tsv 'object')")
+    p.add_argument("--episodes-for", nargs="*", default=[], metavar="NAME=N",
+                   help="episodes per agent on the mesh of that file stem (others: --episodes)")
     p.add_argument("--fig8-rccs", type=float, nargs="*", default=list(FIG8_RCCS))
     p.add_argument("--fig8-episodes", type=int, default=300)
     p.add_argument("--fig8-time-limit", type=float, default=10.0)

@@ -201,6 +201,24 @@ class Instance:
         return CoverState(self)
 
 
+@dataclass(frozen=True, eq=False)
+class Snapshot:
+    """What :meth:`CoverState.snapshot` keeps: (ceil(F / 8),) uint8 covered bits, A, L, the
+    chosen views, and the (V,) overlap, gain and boundary-change arrays."""
+
+    covered_bits: np.ndarray
+    area: float
+    length: float
+    chosen: tuple
+    overlap: np.ndarray
+    gain: np.ndarray
+    delta_length: np.ndarray
+
+    @property
+    def nbytes(self) -> int:
+        return self.covered_bits.nbytes + self.overlap.nbytes + self.gain.nbytes + self.delta_length.nbytes
+
+
 class CoverState:
     """The covered set X and, for every candidate v, the area gain and boundary change of X ∪ F_v.
 
@@ -212,9 +230,6 @@ class CoverState:
         self.instance = instance
         mesh = instance.mesh
         self.covered = np.zeros(mesh.n_faces, dtype=bool)
-        # covered faces per edge; uint8 keeps snapshots small (an edge of > 255 faces needs int32)
-        wide = len(mesh.edges) and mesh.edge_face_count.max() > 255
-        self.edge_counts = np.zeros(len(mesh.edges), dtype=np.int32 if wide else np.uint8)
         self.area = 0.0
         self.length = 0.0
         self.chosen: list[int] = []
@@ -226,7 +241,7 @@ class CoverState:
         self._face_mark = np.zeros(mesh.n_faces, dtype=np.int8)
 
     def copy(self) -> CoverState:
-        """An independent copy (about F + E + 32V bytes: a snapshot to come back to)."""
+        """An independent copy."""
         out = object.__new__(CoverState)
         out.instance, out.area, out.length, out.chosen = self.instance, self.area, self.length, list(self.chosen)
         for name in self._ARRAYS:
@@ -234,16 +249,31 @@ class CoverState:
         out._edge_mark, out._face_mark = self._edge_mark, self._face_mark  # all-zero scratch between calls
         return out
 
-    _ARRAYS = ("covered", "edge_counts", "overlap", "gain", "delta_length")
+    _ARRAYS = ("covered", "overlap", "gain", "delta_length")
+
+    def snapshot(self) -> Snapshot:
+        """A compact copy to come back to with :meth:`restore`: the covered set as bits and the
+        per-candidate arrays, F / 8 + 24 V bytes (nothing per edge is stored: the kernel reads
+        an edge's covered count off its faces)."""
+        return Snapshot(np.packbits(self.covered), self.area, self.length, tuple(self.chosen), self.overlap.copy(),
+                        self.gain.copy(), self.delta_length.copy())
+
+    @classmethod
+    def restore(cls, instance: Instance, snap: Snapshot) -> CoverState:
+        """The cover state a :meth:`snapshot` was taken of."""
+        out = cls.__new__(cls)
+        mesh = instance.mesh
+        out.instance, out.area, out.length, out.chosen = instance, snap.area, snap.length, list(snap.chosen)
+        out.covered = np.unpackbits(snap.covered_bits, count=mesh.n_faces).view(bool)
+        out.overlap, out.gain, out.delta_length = snap.overlap.copy(), snap.gain.copy(), snap.delta_length.copy()
+        out._edge_mark = np.zeros(len(mesh.edges), dtype=np.int8)
+        out._face_mark = np.zeros(mesh.n_faces, dtype=np.int8)
+        return out
 
     @property
     def fresh(self) -> np.ndarray:
         """(V,) int64 faces each candidate would newly cover."""
         return self.instance.view_sizes - self.overlap
-
-    @property
-    def nbytes(self) -> int:
-        return sum(getattr(self, name).nbytes for name in self._ARRAYS)
 
     @property
     def coverage(self) -> float:
@@ -284,7 +314,7 @@ class CoverState:
         ef_indptr, ef_faces = inst.edge_faces
         rows, masks, split = inst.edge_candidates
         self.length += cover_faces(new, mesh.face_areas, mesh.face_edges, mesh.edge_lengths, mesh.edge_face_count,
-                                   self.edge_counts, self.covered, self._face_mark, ef_indptr, ef_faces,
+                                   self.covered, self._face_mark, ef_indptr, ef_faces,
                                    mc.indptr, mc.indices, ve.indptr, rows, masks, split,
                                    self.gain, self.overlap, self.delta_length, self._edge_mark)
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new

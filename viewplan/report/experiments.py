@@ -15,7 +15,7 @@ import numpy as np
 from .. import mesh as vm
 from .. import methods as vmethods
 from .. import pipeline
-from ..errors import ViewplanError
+from ..errors import InvalidInputError, ViewplanError
 from . import pictures
 
 LABELS = {"greedy": "Greedy", "alternating": "Alternating-λ", "sarsa": "SARSA", "watkins-q": "Watkins-Q",
@@ -50,6 +50,18 @@ def paper_rcc(path: Path, default: float) -> float:
                 if len(row) > max(i, j) and row[i] == path.name:
                     return 0.99 if row[j] in PAPER_RCC_099 else 1.0
     return default
+
+
+def episodes_for(items) -> dict[str, int]:
+    """``--episodes-for NAME=N ...`` -> {mesh name: episodes per agent}."""
+    out = {}
+    for item in items or ():
+        name, _, n = item.partition("=")
+        if not name or not n.isdigit():
+            raise InvalidInputError(f"expected NAME=EPISODES (a mesh file's stem and a count >= 0), got {item!r}",
+                                    "episodes_for")
+        out[name] = int(n)
+    return out
 
 
 @dataclass
@@ -93,7 +105,8 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
 
     res = MeshResult(path.stem)
     rcc = paper_rcc(path, args.rcc) if getattr(args, "paper_rcc", False) else args.rcc
-    base = spec_from_args(args, mesh=path, visibility_only=True, rcc=rcc)
+    episodes = episodes_for(getattr(args, "episodes_for", None)).get(path.stem, args.episodes)
+    base = spec_from_args(args, mesh=path, visibility_only=True, rcc=rcc, episodes=episodes)
     res.rcc, res.visibility, res.episodes = rcc, base.visibility, base.episodes
     try:
         vis = pipeline.visibility(base, log.views(path.stem))
@@ -332,6 +345,7 @@ def run(args) -> int:
     paths = expand(args.inputs)
     for m in args.methods:
         vmethods.parse_method(split_method(m)[0])
+    episodes_for(getattr(args, "episodes_for", None))
     start = time.perf_counter()
     results = []
     if getattr(args, "resume", False) and (out / "results.json").exists():  # keep the meshes already done

@@ -1,8 +1,9 @@
 """``viewplan bench rl``: ms per training episode, sparse network vs a naive dense reference.
 
-Both run the same agents on the same memoised environment in this process; the reference
-only swaps the network for one that builds the dense input vector, the dense gradient and a
-dense trace vector, as a direct transcription of eq. 4-5 and the algorithm boxes would.
+Each agent first trains on a memo of its own (cold: nothing shared with the agent before); the
+reference runs the same agents on that warmed memo in this process and only swaps the network
+for one that builds the dense input vector, the dense gradient and a dense trace vector, as a
+direct transcription of eq. 4-5 and the algorithm boxes would.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 
 from ..coverage import Instance
 from .agent import Config
+from .env import Transitions, ViewPlanningEnv
 from .mlp import MLP
 from .planning import make_agent
 
@@ -80,6 +82,7 @@ def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
     steady_from = min(200, episodes // 2)
     for method in ("sarsa", "watkins-q", "td"):
         agent = make_agent(instance, method, rcc, Config(episodes=episodes))
+        agent.env = ViewPlanningEnv(instance, rcc, agent.config.lambdas, Transitions(instance, agent.config.lambdas))
         ms = _timed(agent, episodes)
         hit_rate = agent.env.hit_rate
         # the reference reuses the warmed environment so that only the network differs
@@ -94,4 +97,11 @@ def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
               f"(episodes {steady_from}-{episodes}); warm cache {warm.mean():7.3f} ms/ep, dense reference "
               f"{dense.mean():7.3f} ms/ep: {dense.mean() / warm.mean():5.1f}x; NBV cache hit rate "
               f"{hit_rate:.3f} (training); best {len(agent.best_views)} views")
+    # what a report does: the three agents in turn on the instance's one shared memo
+    memo, total = Transitions(instance, Config().lambdas), 0.0
+    for method in ("sarsa", "watkins-q", "td"):
+        agent = make_agent(instance, method, rcc, Config(episodes=episodes))
+        agent.env = ViewPlanningEnv(instance, rcc, agent.config.lambdas, memo)
+        total += _timed(agent, episodes).sum()
+    print(f"the three agents in turn on one shared memo: {total / 3 / episodes:7.3f} ms/ep on average")
     return 0
