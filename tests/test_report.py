@@ -39,7 +39,7 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
                            rcc=0.99, method=method, protocol=protocol, jobs=1)
             result = pipeline.run(spec)
             key = f"{method}:paper" if protocol == "paper" else method
-            assert (records["box"]["views"][key], records["box"]["sources"][key], records["box"]["histories"][key]) \
+            assert (records["box"]["views"][key], records["box"]["sources"][key], records["box"]["histories"][method]) \
                 == (result.plan.n_views, result.plan.source, result.agent.history)
     table = (out / "table.md").read_text()
     header = table.splitlines()[0]

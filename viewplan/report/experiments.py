@@ -73,7 +73,7 @@ class MeshResult:
     seconds: dict = field(default_factory=dict)  # method -> planning seconds
     ms_per_episode: dict = field(default_factory=dict)
     sources: dict = field(default_factory=dict)
-    histories: dict = field(default_factory=dict)  # agent -> views per episode
+    histories: dict = field(default_factory=dict)  # agent (sarsa, watkins-q, td) -> views per episode
     lower_bound: int | None = None
     lp_bound: float | None = None
     optimal: bool | None = None
@@ -129,7 +129,7 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
             res.protocol[method] = protocol
             res.ms_per_episode[method] = p.params["ms_per_episode"]
             res.sources[method] = p.source
-            res.histories[method] = list(agent.history)
+            res.histories[name] = list(agent.history)  # one training serves both protocols
             agents[method] = agent
         if method == "exact":
             res.lower_bound, res.lp_bound, res.optimal = p.lower_bound, p.lp_bound, p.optimal
@@ -247,7 +247,7 @@ def write_figures(out: Path, results: list[MeshResult], methods) -> None:
     import matplotlib.pyplot as plt
 
     ok = [r for r in results if not r.error]
-    agents = [m for m in methods if split_method(m)[0] in vmethods.AGENTS]
+    agents = list(dict.fromkeys(split_method(m)[0] for m in methods if split_method(m)[0] in vmethods.AGENTS))
     fig, ax = plt.subplots(figsize=(7, 4))
     for m in agents:
         curves = [np.asarray(r.histories[m], float) for r in ok if r.histories.get(m)]
@@ -372,7 +372,7 @@ def run(args) -> int:
         results.sort(key=lambda item: item[0])  # the inputs' order, whichever task finished first
         # rewritten after every mesh, so an interrupted run still leaves a usable report
         done = [r for _, r in results]
-        (out / "results.json").write_text(json.dumps([_public(r) for r in done], indent=1))
+        write_results(out, done)
         write_table(out, done, args.methods)
         write_figures(out, done, args.methods)
         log.bar.update(1)
@@ -398,11 +398,16 @@ def merge(args) -> int:
             if r.name not in seen:
                 seen.add(r.name)
                 results.append(r)
-    (out / "results.json").write_text(json.dumps([_public(r) for r in results], indent=1))
+    write_results(out, results)
     write_table(out, results, args.methods)
     write_figures(out, results, args.methods)
     print(f"report: merged {len(results)} meshes from {len(args.from_results)} files -> {out}/table.md")
     return 0
+
+
+def write_results(out: Path, results: list[MeshResult]) -> None:
+    """``results.json``, compact: the training curves hold up to 100K numbers per agent."""
+    (out / "results.json").write_text(json.dumps([_public(r) for r in results], separators=(",", ":")))
 
 
 def load_results(path) -> list[MeshResult]:
