@@ -75,9 +75,13 @@ def _update_edge(e, covered, is_new, edge_face_count, edge_lengths, ef_indptr, e
         before[k] = length * (_boundary(c0 + k, n) - b0)
         after[k] = length * (_boundary(c1 + k, n) - b1)
     if hi - lo <= MASK_FACES:
-        for p in range(ve_indptr[e], split[e] if b0 == b1 else ve_indptr[e + 1]):
+        for p in range(ve_indptr[e], split[e]):
             m = masks[p]
             delta_length[ve_rows[p]] += after[popcount[m & open_after]] - before[popcount[m & open_before]]
+        if b0 != b1:  # a full mask holds every open face: one term for all of them
+            d = after[popcount[open_after]] - before[popcount[open_before]]
+            for p in range(split[e], ve_indptr[e + 1]):
+                delta_length[ve_rows[p]] += d
     else:
         for i in range(lo, hi):
             ptr[i - lo] = seen_indptr[ef_faces[i]]
