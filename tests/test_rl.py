@@ -114,6 +114,26 @@ def test_a_shared_memo_changes_nothing_but_speed():
     assert after.env.misses < alone.env.misses
 
 
+def test_a_memo_that_forgets_at_its_budget_trains_the_same():
+    """Past its memory budget the memo drops every transition; they are recomputed, from a snapshot
+    or from empty, and training must not notice."""
+    from viewplan.rl.env import Transitions, ViewPlanningEnv
+
+    def td(memo=None):
+        inst = random_instance(6, views=12)
+        agent = planning.make_agent(inst, "td", 1.0, Config(episodes=60, seed=2))
+        if memo is not None:
+            agent.env = ViewPlanningEnv(inst, 1.0, agent.config.lambdas, memo(inst))
+        agent.train(60)
+        return agent
+
+    alone = td()
+    forgetful = td(lambda inst: Transitions(inst, (0.0, 1.0), snapshot_bytes=1, state_bytes=3000))
+    assert forgetful.env.memo.forgotten > 5 and alone.env.memo.forgotten == 0
+    assert forgetful.history == alone.history
+    assert np.array_equal(forgetful.net.theta, alone.net.theta)
+
+
 def test_plots_are_written(tmp_path):
     import viewplan
     from viewplan import mesh as vm

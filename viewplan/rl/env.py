@@ -25,6 +25,9 @@ State = tuple  # sorted tuple of chosen view indices
 
 #: Memory for cover-state snapshots per instance, least recently used dropped first.
 SNAPSHOT_BYTES = 1024 * 2**20
+#: Memory for the memoised transitions per instance; past it they are all forgotten (and recomputed
+#: when needed), so a long run on a mesh with long episodes stays bounded.
+STATE_BYTES = 2048 * 2**20
 
 
 class Transitions:
@@ -36,15 +39,20 @@ class Transitions:
     lambdas : tuple of float
     snapshot_bytes : int
         Memory for cover-state snapshots (each F / 8 + 24 V bytes).
+    state_bytes : int
+        Memory for the transitions (about 8 bytes per view of each state, plus 550).
     """
 
-    def __init__(self, instance: Instance, lambdas: tuple, snapshot_bytes: int = SNAPSHOT_BYTES):
+    def __init__(self, instance: Instance, lambdas: tuple, snapshot_bytes: int = SNAPSHOT_BYTES,
+                 state_bytes: int = STATE_BYTES):
         self.instance, self.lambdas = instance, lambdas
         self._next: dict[State, list] = {}  # state -> (view, successor) per action (None until computed)
         self._area: dict[State, float] = {}  # state -> covered area A(s)
         self._parent: dict[State, tuple[State, int]] = {}  # how a state was first reached
         self._snapshots: OrderedDict[State, Snapshot] = OrderedDict()
         self._snapshot_bytes, self._budget = 0, snapshot_bytes
+        self._state_bytes, self._state_budget = 0, state_bytes
+        self.forgotten = 0  # times the transitions were dropped at the budget
         self._live = instance.state()
         self._live_key: State = ()
         self._lock = threading.Lock()  # one live cover state per instance, whoever trains on it
@@ -72,7 +80,19 @@ class Transitions:
                 self._area.setdefault(succ, live.area + live.gain[view])
                 self._parent.setdefault(succ, (s, view))
                 nxt[action] = (view, succ)
+                self._state_bytes += 8 * len(succ) + 550  # the tuple and its entries in the three maps
+                if self._state_bytes > self._state_budget:
+                    self._forget()
         return nxt[action], False
+
+    def _forget(self) -> None:
+        """Drop every memoised transition. Snapshots stay (their own budget bounds them); a state
+        without a recorded path is then rebuilt from its snapshot or from empty."""
+        self._next.clear()
+        self._area.clear()
+        self._parent.clear()
+        self._state_bytes = 0
+        self.forgotten += 1
 
     def _goto(self, s: State) -> None:
         """Bring the live cover state to ``s``: from the nearest snapshot (or the live state, or the
