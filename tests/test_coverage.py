@@ -161,7 +161,12 @@ def test_a_copied_state_goes_on_like_the_original(how):
     inst, _ = random_instance(3)
     a = inst.state()
     a.add(0)
-    b = a.copy() if how == "copy" else cov.CoverState.restore(inst, a.snapshot())
+    if how == "copy":
+        b = a.copy()
+    else:  # loaded over a state that differs in every array
+        b = inst.state()
+        b.add(3)
+        b.load(a.snapshot())
     a.add(1)
     b.add(1)
     for name in ("covered", "gain", "overlap", "fresh", "delta_length", "chosen"):

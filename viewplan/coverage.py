@@ -149,7 +149,6 @@ class Instance:
         np.cumsum(np.bincount(edges, minlength=len(mesh.edges)), out=indptr[1:])
         return frozen(indptr), frozen(faces[order].astype(np.int64))
 
-
     @cached_property
     def view_sizes(self) -> np.ndarray:
         """(V,) int64 faces each candidate sees."""
@@ -252,23 +251,18 @@ class CoverState:
     _ARRAYS = ("covered", "overlap", "gain", "delta_length")
 
     def snapshot(self) -> Snapshot:
-        """A compact copy to come back to with :meth:`restore`: the covered set as bits and the
+        """A compact copy to come back to with :meth:`load`: the covered set as bits and the
         per-candidate arrays, F / 8 + 24 V bytes (nothing per edge is stored: the kernel reads
         an edge's covered count off its faces)."""
         return Snapshot(np.packbits(self.covered), self.area, self.length, tuple(self.chosen), self.overlap.copy(),
                         self.gain.copy(), self.delta_length.copy())
 
-    @classmethod
-    def restore(cls, instance: Instance, snap: Snapshot) -> CoverState:
-        """The cover state a :meth:`snapshot` was taken of."""
-        out = cls.__new__(cls)
-        mesh = instance.mesh
-        out.instance, out.area, out.length, out.chosen = instance, snap.area, snap.length, list(snap.chosen)
-        out.covered = np.unpackbits(snap.covered_bits, count=mesh.n_faces).view(bool)
-        out.overlap, out.gain, out.delta_length = snap.overlap.copy(), snap.gain.copy(), snap.delta_length.copy()
-        out._edge_mark = np.zeros(len(mesh.edges), dtype=np.int8)
-        out._face_mark = np.zeros(mesh.n_faces, dtype=np.int8)
-        return out
+    def load(self, snap: Snapshot) -> None:
+        """Become the cover state ``snap`` was taken of (of this instance), in place: restoring on a
+        cache miss allocates no arrays and no scratch."""
+        self.area, self.length, self.chosen = snap.area, snap.length, list(snap.chosen)
+        self.covered[:] = np.unpackbits(snap.covered_bits, count=len(self.covered)).view(bool)
+        self.overlap[:], self.gain[:], self.delta_length[:] = snap.overlap, snap.gain, snap.delta_length
 
     @property
     def fresh(self) -> np.ndarray:

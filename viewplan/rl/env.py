@@ -17,7 +17,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from ..coverage import CoverState, Instance, Snapshot
+from ..coverage import Instance, Snapshot
 from ..planners import greedy
 from ..planners.record import meets
 
@@ -106,7 +106,7 @@ class Transitions:
         if t == self._live_key:
             pass
         elif t in self._snapshots:
-            self._live = CoverState.restore(self.instance, self._snapshots[t])
+            self._live.load(self._snapshots[t])
             self._snapshots.move_to_end(t)
         else:  # a state no transition led to (a start, or given from outside): replay it
             self._live, path = self.instance.state(), list(t)[::-1] + path
