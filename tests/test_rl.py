@@ -117,13 +117,11 @@ def test_a_shared_memo_changes_nothing_but_speed():
 def test_a_memo_that_forgets_at_its_budget_trains_the_same():
     """Past its memory budget the memo drops every transition; they are recomputed, from a snapshot
     or from empty, and training must not notice."""
-    from viewplan.rl.env import Transitions, ViewPlanningEnv
+    from viewplan.rl.env import Transitions
 
     def td(memo=None):
         inst = random_instance(6, views=12)
-        agent = planning.make_agent(inst, "td", 1.0, Config(episodes=60, seed=2))
-        if memo is not None:
-            agent.env = ViewPlanningEnv(inst, 1.0, agent.config.lambdas, memo(inst))
+        agent = planning.make_agent(inst, "td", 1.0, Config(episodes=60, seed=2), memo=memo and memo(inst))
         agent.train(60)
         return agent
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..coverage import Instance
 from .agent import Config
-from .env import Transitions, ViewPlanningEnv
+from .env import Transitions
 from .mlp import MLP
 from .planning import make_agent
 
@@ -81,18 +81,15 @@ def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
     print(f"setup (edge incidence and masks, once per instance): {time.perf_counter() - t:.2f} s")
     steady_from = min(200, episodes // 2)
     for method in ("sarsa", "watkins-q", "td"):
-        agent = make_agent(instance, method, rcc, Config(episodes=episodes))
-        agent.env = ViewPlanningEnv(instance, rcc, agent.config.lambdas, Transitions(instance, agent.config.lambdas))
+        memo = Transitions(instance, Config().lambdas)  # its own: nothing warmed by the agent before
+        agent = make_agent(instance, method, rcc, Config(episodes=episodes), memo=memo)
         ms = _timed(agent, episodes)
         hit_rate = agent.env.hit_rate
-        # the reference reuses the warmed environment so that only the network differs
-        ref = make_agent(instance, method, rcc, Config(episodes=episodes))
-        ref.env = agent.env
+        # the reference trains on the warmed memo so that only the network differs
+        ref = make_agent(instance, method, rcc, Config(episodes=episodes), memo=memo)
         ref.net = DenseMLP(agent.net.n_inputs, agent.net.hidden, 0)
         dense = _timed(ref, episodes)
-        again = make_agent(instance, method, rcc, Config(episodes=episodes))
-        again.env = agent.env
-        warm = _timed(again, episodes)
+        warm = _timed(make_agent(instance, method, rcc, Config(episodes=episodes), memo=memo), episodes)
         print(f"{method:10s} cold {ms[:10].mean():8.2f} ms/ep (first 10), steady {ms[steady_from:].mean():7.3f} ms/ep "
               f"(episodes {steady_from}-{episodes}); warm cache {warm.mean():7.3f} ms/ep, dense reference "
               f"{dense.mean():7.3f} ms/ep: {dense.mean() / warm.mean():5.1f}x; NBV cache hit rate "
@@ -100,8 +97,6 @@ def run(instance: Instance, episodes: int, rcc: float = 1.0) -> int:
     # what a report does: the three agents in turn on the instance's one shared memo
     memo, total = Transitions(instance, Config().lambdas), 0.0
     for method in ("sarsa", "watkins-q", "td"):
-        agent = make_agent(instance, method, rcc, Config(episodes=episodes))
-        agent.env = ViewPlanningEnv(instance, rcc, agent.config.lambdas, memo)
-        total += _timed(agent, episodes).sum()
+        total += _timed(make_agent(instance, method, rcc, Config(episodes=episodes), memo=memo), episodes).sum()
     print(f"the three agents in turn on one shared memo: {total / 3 / episodes:7.3f} ms/ep on average")
     return 0

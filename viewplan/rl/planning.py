@@ -20,7 +20,7 @@ from ..errors import InvalidInputError, ModelFileError
 from ..planners import coverage_of, heuristic
 from ..planners.record import Plan, check_rcc
 from .agent import Agent, Config
-from .env import ViewPlanningEnv
+from .env import Transitions, ViewPlanningEnv
 from .mlp import MLP
 from .sarsa import Sarsa
 from .td import TD
@@ -38,14 +38,16 @@ def instance_key(instance: Instance) -> str:
     return h.hexdigest()
 
 
-def make_agent(instance: Instance, method: str, rcc: float, config: Config, model=None) -> Agent:
+def make_agent(instance: Instance, method: str, rcc: float, config: Config, model=None,
+               memo: Transitions | None = None) -> Agent:
+    """``memo``: where the transitions are memoised (default: the one shared on the instance)."""
     if method not in AGENT_CLASSES:
         raise InvalidInputError(f"unknown agent {method!r}; use {', '.join(AGENT_CLASSES)}", "method")
     net = None
     if model is not None:
         net, saved = load_model(model, instance, method)
         config.hidden, config.lambdas = saved["hidden"], tuple(saved["lambdas"])
-    env = ViewPlanningEnv(instance, rcc, config.lambdas)
+    env = ViewPlanningEnv(instance, rcc, config.lambdas, memo)
     return AGENT_CLASSES[method](env, config, net)
 
 
