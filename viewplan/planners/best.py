@@ -8,25 +8,34 @@ Components, cheapest first, each seeing the deadline:
 4. local search on the best plan: drop redundant views, then replace any two views by one;
 5. the exact solver (:mod:`.exact`), warm-started with the best plan, for the rest of the time.
 
-The bound is the exact solver's (its MILP dual bound, or the LP bound when it cannot finish), and
+Beside them, on the second core from the start, a branch and bound over view sets
+(:mod:`.branch`) proves k views too few for k = 1, 2, ... and stops at the first k that reaches
+the RCC (an optimal plan) or at the best plan's size (proven optimal). The bound is the larger of
+its k and the exact solver's (its MILP dual bound, or the LP bound when it cannot finish), and
 never less than 1. ``history`` records (seconds, best views, bound) at every improvement.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 
 import numpy as np
 
 from ..coverage import Instance
-from . import exact, greedy, heuristic
+from . import branch, exact, greedy, heuristic
 from .prune import coverage_of, prune
 from .record import RCC_TOLERANCE, Plan, meets
 
 #: Share of the time limit the heuristics may use before the exact solver gets the rest.
 HEURISTIC_SHARE = 0.35
 BEAM_WIDTH = 8
+#: The branch and bound is skipped when its pairwise overlaps (sum over face classes of the squared
+#: number of views seeing them) would cost more than this many steps: many candidates on a big mesh.
+BRANCH_MAX_PAIR_STEPS = 4e9
+#: ... and when they would take more than a tenth of the time limit (at about 1e9 steps a second).
+BRANCH_PAIR_STEPS_PER_S = 1e8
 
 
 class _Best:
@@ -35,22 +44,28 @@ class _Best:
         self.views: list[int] | None = None
         self.found_by, self.bound = "", 1
         self.history: list[list] = []
+        self.lock = threading.Lock()  # the branch and bound reports from its own thread
+        self.exact_optimal, self.lp_bound, self.stats = False, None, {}
 
     def offer(self, views, name: str) -> None:
-        if views and (self.views is None or len(views) < len(self.views)):
-            self.views, self.found_by = list(views), name
-            self._record()
+        with self.lock:
+            if views and (self.views is None or len(views) < len(self.views)):
+                self.views, self.found_by = list(views), name
+                self._record()
 
     def proven(self) -> bool:
         return bool(self.views) and len(self.views) <= self.bound
 
     def bound_at_least(self, bound: int) -> None:
-        if bound > self.bound:
-            self.bound = bound
-            self._record()
+        with self.lock:
+            if bound > self.bound:
+                self.bound = bound
+                self._record()
 
     def _record(self) -> None:
-        n = len(self.views) if self.views else None
+        if not self.views:  # a bound proven before any plan is recorded with the first plan
+            return
+        n = len(self.views)
         self.history.append([round(time.perf_counter() - self.t0, 4), n, self.bound])
         if self.progress is not None and n is not None:
             self.progress({"stage": "planning", "episode": 0, "total": 0, "current_views": n, "best_views": n})
@@ -131,6 +146,29 @@ def two_for_one(instance: Instance, views: list[int], rcc: float, deadline: floa
     return views
 
 
+def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: float, stop: np.ndarray) -> None:
+    """Prove k views too few for k = best.bound, best.bound + 1, ... (each proof raises the bound)
+    until k views reach the RCC (that plan is optimal) or k reaches the best plan (it is optimal);
+    stops at ``deadline`` or once ``stop[0]`` is set."""
+    problem = branch.prepare(instance, stop)
+    k = best.bound
+    while problem is not None and not stop[0] and not (best.views and k >= len(best.views)):
+        status, views = branch.search(problem, k, rcc, deadline, stop)
+        if status == branch.NONE:
+            best.bound_at_least(k + 1)
+            k = max(k + 1, best.bound)
+            continue
+        if status == branch.FOUND and meets(coverage_of(instance, views), rcc):
+            best.offer(views, "branch-and-bound")
+            best.bound_at_least(k)
+        return
+
+
+def _pair_steps(instance: Instance) -> float:
+    seen_by = np.diff(instance.seen_csc.indptr).astype(np.float64)
+    return float((seen_by**2).sum())
+
+
 def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_width: int = BEAM_WIDTH,
               progress: Callable[[dict], None] | None = None) -> Plan:
     """The smallest plan the portfolio finds within ``time_limit`` seconds, with a proven bound."""
@@ -138,6 +176,44 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
     deadline = t0 + time_limit
     heuristic_deadline = t0 + HEURISTIC_SHARE * time_limit
     best = _Best(t0, progress)
+    stop, failed = np.zeros(1, dtype=np.int64), []
+    worker = None
+    if _pair_steps(instance) <= min(BRANCH_MAX_PAIR_STEPS, BRANCH_PAIR_STEPS_PER_S * time_limit):
+        def run_branch():
+            try:
+                branch_and_bound(instance, rcc, best, deadline, stop)
+            except BaseException as exc:  # re-raised in the caller's thread
+                failed.append(exc)
+
+        worker = threading.Thread(target=run_branch, name="viewplan-branch", daemon=True)
+        worker.start()
+    try:
+        _portfolio(instance, rcc, best, deadline, heuristic_deadline, beam_width)
+        if worker is not None and not best.proven():  # the search may still prove it in the time left
+            worker.join(max(0.0, deadline - time.perf_counter()))
+    finally:
+        stop[0] = 1
+        if worker is not None:  # it stops within a few hundred nodes, or at the end of its set-up
+            worker.join(max(0.2, deadline + 0.05 * time_limit - time.perf_counter()))
+    with best.lock:  # a late report from the search, if any, goes nowhere
+        best.progress, history = None, [list(h) for h in best.history]
+    if failed:
+        raise failed[0]
+    optimal, lp_bound, stats = best.exact_optimal, best.lp_bound, best.stats
+    n = len(best.views or [])
+    optimal = bool(optimal or (n and best.bound >= n))
+    if optimal:
+        best.bound_at_least(n)
+    return Plan(method="best", views=list(best.views or []), coverage=coverage_of(instance, best.views or []),
+                rcc=rcc, n_candidates=instance.n_views, seconds=time.perf_counter() - t0, optimal=optimal,
+                lower_bound=best.bound, lp_bound=lp_bound, found_by=best.found_by, history=history,
+                params={"time_limit": time_limit, "beam_width": beam_width},
+                trace=[f"reductions: {stats}"] if stats else [])
+
+
+def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heuristic_deadline: float,
+               beam_width: int) -> None:
+    """The heuristics, local search and the exact solver in turn, each reporting to ``best``."""
     for name in ("greedy", "alternating", "textbook-greedy"):
         p = heuristic(instance, name, rcc)
         if meets(p.coverage, rcc):
@@ -152,21 +228,11 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
         if name.startswith("+") and not best.views:
             continue
         best.offer(step(), best.found_by + name if name.startswith("+") else name)
-    optimal, lp_bound, stats = False, None, {}
     remaining = deadline - time.perf_counter()
     if remaining > 0.05 and best.views and not best.proven():
-        result = exact.solve(instance, rcc, remaining, warm_start=best.views, deadline=deadline)
-        lp_bound, stats = result.lp_bound, result.stats
+        result = exact.solve(instance, rcc, remaining, warm_start=best.views, deadline=deadline, stop=best.proven)
+        best.lp_bound, best.stats = result.lp_bound, result.stats
         if result.views and meets(coverage_of(instance, result.views), rcc):
             best.offer(result.views, "exact")
         best.bound_at_least(min(result.lower_bound, len(best.views)))
-        optimal = result.optimal and len(best.views) <= len(result.views or best.views)
-    n = len(best.views or [])
-    optimal = bool(optimal or (n and best.bound >= n))
-    if optimal:
-        best.bound_at_least(n)
-    return Plan(method="best", views=list(best.views or []), coverage=coverage_of(instance, best.views or []),
-                rcc=rcc, n_candidates=instance.n_views, seconds=time.perf_counter() - t0, optimal=optimal,
-                lower_bound=best.bound, lp_bound=lp_bound, found_by=best.found_by, history=best.history,
-                params={"time_limit": time_limit, "beam_width": beam_width},
-                trace=[f"reductions: {stats}"] if stats else [])
+        best.exact_optimal = result.optimal and len(best.views) <= len(result.views or best.views)

@@ -12,6 +12,7 @@ bound is always reported beside the best plan.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,12 +148,14 @@ class ExactResult:
 
 
 def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: list[int] | None = None,
-          threads: int | None = None, deadline: float | None = None, k: int = 1) -> ExactResult:
+          threads: int | None = None, deadline: float | None = None, k: int = 1,
+          stop: Callable[[], bool] | None = None) -> ExactResult:
     """Minimum views reaching the RCC; the best plan found, its proven lower bound, the LP bound.
 
     The reductions and the solver together keep ``time_limit`` (or ``deadline``, a
     ``time.perf_counter()`` value, when given). ``k``: views each face needs (capped at the views
-    that see it, :func:`viewplan.coverage.requirement`)."""
+    that see it, :func:`viewplan.coverage.requirement`). ``stop``: the solver is interrupted as soon
+    as it returns true (another search proved the optimum)."""
     import highspy
 
     deadline = deadline if deadline is not None else time.perf_counter() + time_limit
@@ -166,7 +169,7 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     h.setOptionValue("time_limit", max(0.05, deadline - time.perf_counter()))
 
     def stop_at_deadline(event):  # HiGHS's own time limit is checked too coarsely in some phases
-        if time.perf_counter() > deadline:
+        if time.perf_counter() > deadline or (stop is not None and stop()):
             event.interrupt()
 
     h.cbSimplexInterrupt += stop_at_deadline

@@ -1,0 +1,46 @@
+"""The branch and bound over view sets against brute force: k views reach the RCC exactly when some
+k-subset does, at full and partial cover."""
+
+import pytest
+
+from viewplan.planners import branch, coverage_of, meets
+
+from .helpers import brute_force, instance_from_quads, random_instance
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("rcc", [1.0, 0.93, 0.7])
+def test_k_views_are_found_exactly_when_some_k_subset_reaches_the_rcc(seed, rcc):
+    inst = random_instance(seed + 100, views=13)
+    opt = brute_force(inst, rcc)
+    problem = branch.prepare(inst)
+    for k in range(1, opt):
+        assert branch.search(problem, k, rcc, float("inf")) == (branch.NONE, [])
+    status, views = branch.search(problem, opt, rcc, float("inf"))
+    assert status == branch.FOUND and len(set(views)) == opt and meets(coverage_of(inst, views), rcc)
+
+
+def test_dropped_views_see_a_subset_of_a_kept_one():
+    inst = random_instance(3, views=30)
+    problem = branch.prepare(inst)
+    seen = inst.seen.toarray()
+    dropped = set(range(inst.n_views)) - set(problem.views.tolist())
+    assert dropped
+    for v in dropped:
+        assert any((seen[v] <= seen[u]).all() for u in problem.views)
+
+
+def test_the_plan_may_leave_the_rarest_faces_uncovered():
+    # quads 8 and 9 are seen by one view each and together are the 20% the RCC may leave out: the
+    # only 3-view plans avoid both, so branching on the views of those two alone would miss them
+    inst = instance_from_quads(10, [[0, 1, 2], [3, 4, 5], [6, 7], [8], [9], [0, 3, 6], [1, 4, 7], [2, 5]])
+    assert brute_force(inst, 0.8) == 3
+    status, views = branch.search(branch.prepare(inst), 3, 0.8, float("inf"))
+    assert status == branch.FOUND and meets(coverage_of(inst, views), 0.8)
+
+
+def test_of_two_equal_views_the_lower_index_is_kept():
+    inst = instance_from_quads(3, [[0, 1], [2], [0, 1]])
+    problem = branch.prepare(inst)
+    assert problem.views.tolist() == [0, 1]
+    assert branch.search(problem, 2, 1.0, float("inf")) == (branch.FOUND, [0, 1])

@@ -1,0 +1,353 @@
+"""Branch and bound over views: can k views reach the RCC? A plan when yes, a proof when no.
+
+The MILP's LP relaxation is weak on partial cover (RCC < 1: fractional views cover a little of
+everything), so it rarely proves that one view fewer than the plan cannot reach the target. For
+the small plans typical of such RCCs, a depth-first search over view sets does, using three facts:
+
+- **branching**: some set Q of uncovered face classes weighs more than the area the RCC may leave
+  uncovered (the slack), so a complete plan has a view on one of them; branch over those views,
+  the sibling tried first excluded from the later ones (at RCC 1 one class is enough: set cover);
+- **bound**: a view u added after the chosen set S and a view c adds at most
+  ``gain(u | S) - w(u ∩ c ∩ uncovered)``, and that overlap is at least the pair's whole overlap
+  ``w(u ∩ c)`` minus what S already covers of u or of c (submodularity; the pairwise overlaps are
+  computed once);
+- **last two views priced exactly**: with two views to go, each candidate c is tried with every
+  partner u by bit sets over the uncovered classes, without updating the state.
+
+Weights are integers (areas scaled so the total is 2^52): the search is exact and a proof of
+"no" is not at the mercy of float summation order. Plans it finds are re-checked in floats.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numba import NumbaWarning, njit, objmode
+
+from ..coverage import Instance
+from . import exact
+from .record import RCC_TOLERANCE
+
+FOUND, NONE, STOPPED = 1, 0, -1
+
+# the clock is read with the GIL held, every 64 nodes; numba warns that this section is not parallel
+warnings.filterwarnings("ignore", message="Code running in object mode", category=NumbaWarning)
+
+_DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
+_CTZ = np.zeros(64, dtype=np.int64)  # trailing-zero count of a one-bit word, by de Bruijn hashing
+for _i in range(64):
+    _CTZ[((1 << _i) * 0x03F79D71B4CB0A89 & (2**64 - 1)) >> 58] = _i
+
+
+@dataclass
+class Problem:
+    """Face classes x views as integer weights, bit sets and pairwise overlaps."""
+
+    views: np.ndarray  # (V',) original indices of the views searched over
+    vc_indptr: np.ndarray  # CSR view -> classes
+    vc_indices: np.ndarray
+    cv_indptr: np.ndarray  # CSR class -> views
+    cv_indices: np.ndarray
+    weights: np.ndarray  # (R,) int64 class areas, summing to about 2^52
+    gain0: np.ndarray  # (V',) int64 weight each view sees
+    overlap: np.ndarray  # (V', V') int64 w(a ∩ b), 0 on the diagonal
+    bits: np.ndarray  # (V', ceil(R / 64)) uint64 classes each view sees
+
+    def threshold(self, rcc: float) -> int:
+        """Integer weight a plan must reach; flooring each weight loses under 1 per class, so
+        R units of slack keep every truly complete plan above it."""
+        total = float(self.weights.sum())
+        return int(np.ceil(rcc * (1 - RCC_TOLERANCE) * total)) - len(self.weights)
+
+
+def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | None:
+    """Merge faces seen by the same views, drop dominated views (neither changes the optimum at any
+    RCC) and build the search's arrays; None when ``stop[0]`` was set meanwhile."""
+    faces = np.flatnonzero(instance.coverable)
+    rows = instance.seen_csc[:, faces].T.tocsr()
+    rows, areas, _ = exact._merge_identical(rows, instance.mesh.face_areas[faces])
+    w = np.floor(areas * (2.0**52 / areas.sum())).astype(np.int64)
+    views = np.arange(instance.n_views)
+    stop = np.zeros(1, dtype=np.int64) if stop is None else stop
+    dropped = _drop_dominated(rows, w, views, stop)
+    if dropped is None:
+        return None
+    rows, w, views, overlap = dropped
+    n_rows, n_views = rows.shape
+    cols = rows.T.tocsr()
+    cols.sort_indices()
+    sizes = np.diff(cols.indptr)
+    gain0 = np.where(sizes > 0, np.add.reduceat(w[cols.indices], np.minimum(cols.indptr[:-1], max(cols.nnz - 1, 0))), 0)
+    bits = np.zeros((n_views, (n_rows + 63) // 64), dtype=np.uint64)
+    view_of = np.repeat(np.arange(n_views), sizes)
+    one_bits = np.left_shift(np.uint64(1), (cols.indices & 63).astype(np.uint64))
+    np.bitwise_or.at(bits, (view_of, cols.indices >> 6), one_bits)
+    i64 = np.int64
+    return Problem(views, cols.indptr.astype(i64), cols.indices.astype(i64), rows.indptr.astype(i64),
+                   rows.indices.astype(i64), w, gain0.astype(i64), overlap, bits)
+
+
+def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop: np.ndarray):
+    """Drop views whose classes another view also sees (the lower index kept among equals), merge the
+    classes that differed only in them; the kept views' pairwise overlaps w(a ∩ b)."""
+    rows.sort_indices()
+    indptr, indices = rows.indptr.astype(np.int64), rows.indices.astype(np.int64)
+    counts, overlap = _pair_overlaps(indptr, indices, w, rows.shape[1], stop)
+    if stop[0]:
+        return None
+    size = np.diag(counts).copy()
+    idx = np.arange(len(size))
+    inside = (counts == size[:, None]) & (idx[:, None] != idx[None, :])  # [a, b]: a ⊆ b
+    smaller = (size[:, None] < size[None, :]) | ((size[:, None] == size[None, :]) & (idx[:, None] > idx[None, :]))
+    keep = ~((inside & smaller).any(axis=1) | (size == 0))
+    np.fill_diagonal(overlap, 0)
+    if keep.all():
+        return rows, w, views, overlap
+    rows, merged, _ = exact._merge_identical(rows[:, keep], w.astype(np.float64))
+    return rows, np.rint(merged).astype(np.int64), views[keep], overlap[np.ix_(keep, keep)]
+
+
+@njit(cache=True, nogil=True)
+def _pair_overlaps(indptr, indices, w, n_views, stop):
+    """(V, V) classes and weight that each pair of views both see (diagonal: each view's own);
+    returns early once ``stop[0]`` is set."""
+    counts = np.zeros((n_views, n_views), dtype=np.int64)
+    weight = np.zeros((n_views, n_views), dtype=np.int64)
+    for r in range(len(indptr) - 1):
+        if (r & 1023) == 0 and stop[0]:
+            break
+        for p in range(indptr[r], indptr[r + 1]):
+            a = indices[p]
+            for q in range(p, indptr[r + 1]):
+                b = indices[q]
+                counts[a, b] += 1
+                weight[a, b] += w[r]
+    for a in range(n_views):
+        for b in range(a + 1, n_views):
+            counts[b, a] = counts[a, b]
+            weight[b, a] = weight[a, b]
+    return counts, weight
+
+
+def search(problem: Problem, k: int, rcc: float, deadline: float,
+           stop: np.ndarray | None = None) -> tuple[int, list[int]]:
+    """(FOUND, views) when k views reach the RCC, (NONE, []) when no k views do (proven), and
+    (STOPPED, []) past ``deadline`` (``time.perf_counter()``) or once ``stop[0]`` is set."""
+    p = problem
+    out = np.full(k, -1, dtype=np.int64)
+    stop = np.zeros(1, dtype=np.int64) if stop is None else stop
+    status = _search(k, p.threshold(rcc), int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr,
+                     p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, _CTZ, float(deadline), stop, out)
+    return status, (sorted(int(p.views[v]) for v in out) if status == FOUND else [])
+
+
+@njit(cache=True, nogil=True)
+def _add(v, vc_indptr, vc_indices, cv_indptr, cv_indices, w, cnt, gain, sign):
+    """Add (sign 1) or remove (sign -1) view v; the change in covered weight."""
+    change = 0
+    for p in range(vc_indptr[v], vc_indptr[v + 1]):
+        r = vc_indices[p]
+        if sign > 0:
+            cnt[r] += 1
+            first = cnt[r] == 1
+        else:
+            cnt[r] -= 1
+            first = cnt[r] == 0
+        if first:
+            change += sign * w[r]
+            for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                gain[cv_indices[q]] -= sign * w[r]
+    return change
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _weight_of(word, base, w, ctz):
+    """Sum of w over the set bits of one word whose bit 0 is class ``base``."""
+    x = 0
+    while word:
+        low = word & (~word + np.uint64(1))
+        x += w[base + ctz[(low * _DEBRUIJN) >> np.uint64(58)]]
+        word ^= low
+    return x
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _after(u, c, gain, gain0, overlap):
+    """Upper bound on what u adds after the chosen views and c (see the module docstring)."""
+    return gain[u] - max(0, overlap[c, u] - min(gain0[c] - gain[c], gain0[u] - gain[u]))
+
+
+@njit(cache=True, nogil=True)
+def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, ctz,
+            deadline, stop, out):
+    n_views, n_rows, n_words = len(gain0), len(w), bits.shape[1]
+    slack = total - thr
+    cnt = np.zeros(n_rows, dtype=np.int32)
+    gain = gain0.copy()
+    excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
+    order = np.zeros((k, n_views), dtype=np.int64)
+    n_cand = np.zeros(k, dtype=np.int64)
+    pos = np.zeros(k, dtype=np.int64)
+    cov = np.zeros(k + 1, dtype=np.int64)
+    chosen = np.full(k, -1, dtype=np.int64)
+    top = np.zeros(k, dtype=np.int64)
+    uncovered = np.zeros(n_rows, dtype=np.int64)
+    allowed = np.zeros(n_rows, dtype=np.int64)
+    by_allowed = np.zeros(n_rows, dtype=np.int64)
+    hist = np.zeros(n_views + 1, dtype=np.int64)
+    listed = np.zeros(n_views, dtype=np.bool_)
+    ubits = np.zeros(n_words, dtype=np.uint64)
+    cbits = np.zeros(n_words, dtype=np.uint64)
+    nodes, d, expand = 0, 0, True
+    while True:
+        if expand:
+            expand = False
+            nodes += 1
+            if (nodes & 63) == 0:
+                with objmode(now="float64"):
+                    now = time.perf_counter()
+                if now > deadline or stop[0]:
+                    return STOPPED
+            m = k - d
+            if m == 1:  # one view to go: the largest gain decides
+                best = -1
+                for v in range(n_views):
+                    if excluded[v] == 0 and (best < 0 or gain[v] > gain[best]):
+                        best = v
+                if best >= 0 and cov[d] + gain[best] >= thr:
+                    chosen[d] = best
+                    out[:] = chosen
+                    return FOUND
+                if d == 0:
+                    return NONE
+                d -= 1
+                continue
+            n_unc = 0
+            for r in range(n_rows):
+                if cnt[r] == 0:
+                    uncovered[n_unc] = r
+                    n_unc += 1
+            n = 0
+            if m == 2:  # every allowed view, largest gain first; pairs are priced exactly below
+                ubits[:] = 0
+                for t in range(n_unc):
+                    r = uncovered[t]
+                    ubits[r >> 6] |= np.uint64(1) << np.uint64(r & 63)
+                for v in range(n_views):
+                    if excluded[v] == 0 and gain[v] > 0:
+                        order[d, n] = v
+                        n += 1
+            else:
+                # uncovered classes by their number of allowed views (counting sort); with none, lost
+                hist[:] = 0
+                lost = 0
+                for t in range(n_unc):
+                    r = uncovered[t]
+                    a = 0
+                    for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                        if excluded[cv_indices[q]] == 0:
+                            a += 1
+                    allowed[r] = a
+                    hist[a] += 1
+                    if a == 0:
+                        lost += w[r]
+                if lost <= slack:
+                    start = 0
+                    for a in range(n_views + 1):
+                        h = hist[a]
+                        hist[a] = start
+                        start += h
+                    for t in range(n_unc):
+                        r = uncovered[t]
+                        by_allowed[hist[allowed[r]]] = r
+                        hist[allowed[r]] += 1
+                    # Q: the rarest classes until leaving all of them uncovered breaks the slack
+                    acc = lost
+                    listed[:] = False
+                    for t in range(n_unc):
+                        r = by_allowed[t]
+                        if allowed[r] == 0:
+                            continue
+                        for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                            u = cv_indices[q]
+                            if excluded[u] == 0 and not listed[u]:
+                                listed[u] = True
+                                order[d, n] = u
+                                n += 1
+                        acc += w[r]
+                        if acc > slack:
+                            break
+                    if acc <= slack:  # everything reachable fits the slack: k - 1 views would do
+                        n = 0
+            sub = order[d, :n].copy()
+            order[d, :n] = sub[np.argsort(-gain[sub], kind="mergesort")]
+            n_cand[d] = n
+            pos[d] = 0
+            chosen[d] = -1
+        if chosen[d] >= 0:  # the sibling tried last: undo it and keep it out of the later ones
+            c = chosen[d]
+            _add(c, vc_indptr, vc_indices, cv_indptr, cv_indices, w, cnt, gain, -1)
+            excluded[c] = d + 1
+            chosen[d] = -1
+        m = k - d
+        nxt = -1
+        while pos[d] < n_cand[d]:
+            c = order[d, pos[d]]
+            if m == 2 and (pos[d] + 1 >= n_cand[d] or cov[d] + gain[c] + gain[order[d, pos[d] + 1]] < thr):
+                break  # all allowed views are listed by gain: no later pair reaches the target
+            pos[d] += 1
+            top[:m - 1] = 0
+            for u in range(n_views):
+                if excluded[u] != 0 or u == c:
+                    continue
+                x = _after(u, c, gain, gain0, overlap)
+                if x > top[m - 2]:
+                    t = m - 2
+                    while t > 0 and top[t - 1] < x:
+                        top[t] = top[t - 1]
+                        t -= 1
+                    top[t] = x
+            if cov[d] + gain[c] + top[:m - 1].sum() < thr:
+                excluded[c] = d + 1
+                continue
+            if m == 2:  # the partner of c, priced exactly: gain(u) minus u ∩ c ∩ uncovered
+                need = thr - cov[d] - gain[c]
+                masked = False
+                for u in range(n_views):
+                    if excluded[u] != 0 or u == c or _after(u, c, gain, gain0, overlap) < need:
+                        continue
+                    if not masked:
+                        masked = True
+                        for t in range(n_words):
+                            cbits[t] = bits[c, t] & ubits[t]
+                    x = gain[u]
+                    for t in range(n_words):
+                        word = bits[u, t] & cbits[t]
+                        if word:
+                            x -= _weight_of(word, t * 64, w, ctz)
+                    if x >= need:
+                        chosen[d] = c
+                        chosen[d + 1] = u
+                        out[:] = chosen
+                        return FOUND
+                excluded[c] = d + 1
+                continue
+            nxt = c
+            break
+        if nxt >= 0:
+            cov[d + 1] = cov[d] + _add(nxt, vc_indptr, vc_indices, cv_indptr, cv_indices, w, cnt, gain, 1)
+            chosen[d] = nxt
+            d += 1
+            expand = True
+        else:  # this node is done: the views it excluded are allowed again above it
+            for j in range(pos[d]):
+                c = order[d, j]
+                if excluded[c] == d + 1:
+                    excluded[c] = 0
+            if d == 0:
+                return NONE
+            d -= 1
