@@ -1,6 +1,7 @@
 """The branch and bound over view sets against brute force: k views reach the RCC exactly when some
 k-subset does, at full and partial cover."""
 
+import numpy as np
 import pytest
 
 from viewplan.planners import branch, coverage_of, meets
@@ -44,3 +45,43 @@ def test_of_two_equal_views_the_lower_index_is_kept():
     problem = branch.prepare(inst)
     assert problem.views.tolist() == [0, 1]
     assert branch.search(problem, 2, 1.0, float("inf")) == (branch.FOUND, [0, 1])
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("rcc", [1.0, 0.85])
+def test_plans_of_four_or_more_views_on_a_strip(seed, rcc):
+    rng = np.random.default_rng(seed)
+    views = [list(range(s, min(10, s + int(rng.integers(1, 4))))) for s in rng.integers(0, 10, size=9)]
+    views += [[q] for q in range(10) if not any(q in v for v in views)]  # every quad seen
+    inst = instance_from_quads(10, views)
+    opt = brute_force(inst, rcc)
+    assert opt >= 4
+    problem = branch.prepare(inst)
+    for k in range(1, opt):
+        assert branch.search(problem, k, rcc, float("inf")) == (branch.NONE, [])
+    status, views = branch.search(problem, opt, rcc, float("inf"))
+    assert status == branch.FOUND and len(views) == opt and meets(coverage_of(inst, views), rcc)
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("rcc", [1.0, 0.9])
+def test_small_overlapping_caps(seed, rcc):
+    import scipy.sparse as sp
+    import trimesh
+
+    from viewplan import coverage
+    from viewplan import mesh as vm
+
+    rng = np.random.default_rng(seed)
+    m = vm.from_trimesh(trimesh.creation.icosphere(subdivisions=1))
+    dirs = rng.normal(size=(12, 3))
+    seen = m.face_centers @ (dirs / np.linalg.norm(dirs, axis=1, keepdims=True)).T > rng.uniform(0.45, 0.75, 12)
+    seen[np.arange(m.n_faces), np.argmax(m.face_centers @ dirs.T, axis=1)] = True  # every face seen
+    inst = coverage.Instance(m, sp.csr_matrix(seen.T))
+    opt = brute_force(inst, rcc)
+    assert opt >= 4
+    problem = branch.prepare(inst)
+    for k in range(1, opt):
+        assert branch.search(problem, k, rcc, float("inf")) == (branch.NONE, [])
+    status, views = branch.search(problem, opt, rcc, float("inf"))
+    assert status == branch.FOUND and len(views) == opt and meets(coverage_of(inst, views), rcc)

@@ -142,7 +142,7 @@ def search(problem: Problem, k: int, rcc: float, deadline: float,
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
     status = _search(k, p.threshold(rcc), int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr,
                      p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, _CTZ, float(deadline), stop, out)
-    return status, (sorted(int(p.views[v]) for v in out) if status == FOUND else [])
+    return status, (sorted({int(p.views[v]) for v in out}) if status == FOUND else [])
 
 
 @njit(cache=True, nogil=True)
@@ -182,13 +182,102 @@ def _after(u, c, gain, gain0, overlap):
 
 
 @njit(cache=True, nogil=True)
+def _late(deadline, stop):
+    with objmode(now="float64"):
+        now = time.perf_counter()
+    return now > deadline or stop[0] != 0
+
+
+@njit(cache=True, nogil=True)
+def _child(c, gain, ubits, excluded, bits, w, ctz, g2, ub2):
+    """The gains and uncovered bits after adding c, by bit sets (allowed views only; 0 elsewhere)."""
+    n_views, n_words = bits.shape
+    for t in range(n_words):
+        ub2[t] = ubits[t] & ~bits[c, t]
+    for u in range(n_views):
+        g2[u] = 0
+        if excluded[u] != 0 or gain[u] <= 0:
+            continue
+        x = gain[u]
+        for t in range(n_words):
+            word = bits[u, t] & bits[c, t] & ubits[t]
+            if word:
+                x -= _weight_of(word, t * 64, w, ctz)
+        g2[u] = x
+
+
+@njit(cache=True, nogil=True)
+def _pair(g, ubits, cov, thr, excluded, gain0, overlap, bits, w, ctz, order, cbits, pair):
+    """Two more views reaching thr from covered weight ``cov`` with gains ``g`` and uncovered
+    classes ``ubits``: each candidate c, largest gain first, is priced with every partner u exactly
+    (g[u] minus u ∩ c ∩ uncovered); writes the pair into ``pair`` and returns True when one does."""
+    n_views, n_words = bits.shape
+    mark = np.int64(n_views + 1)  # excludes the candidates tried, for the later ones; cleared on return
+    n = 0
+    for v in range(n_views):
+        if excluded[v] == 0 and g[v] > 0:
+            order[n] = v
+            n += 1
+    sub = order[:n].copy()
+    order[:n] = sub[np.argsort(-g[sub], kind="mergesort")]
+    found = False
+    for i in range(n):
+        c = order[i]
+        if i + 1 >= n or cov + g[c] + g[order[i + 1]] < thr:
+            break  # all allowed views are listed by gain: no later pair reaches the target
+        need = thr - cov - g[c]
+        masked = False
+        for u in range(n_views):
+            if excluded[u] != 0 or u == c or _after(u, c, g, gain0, overlap) < need:
+                continue
+            if not masked:
+                masked = True
+                for t in range(n_words):
+                    cbits[t] = bits[c, t] & ubits[t]
+            x = g[u]
+            for t in range(n_words):
+                word = bits[u, t] & cbits[t]
+                if word:
+                    x -= _weight_of(word, t * 64, w, ctz)
+            if x >= need:
+                pair[0], pair[1] = c, u
+                found = True
+                break
+        if found:
+            break
+        excluded[c] = mark
+    for i in range(n):
+        if excluded[order[i]] == mark:
+            excluded[order[i]] = 0
+    return found
+
+
+@njit(cache=True, nogil=True)
 def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, ctz,
             deadline, stop, out):
     n_views, n_rows, n_words = len(gain0), len(w), bits.shape[1]
     slack = total - thr
+    excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
+    ubits = np.zeros(n_words, dtype=np.uint64)
+    for r in range(n_rows):
+        ubits[r >> 6] |= np.uint64(1) << np.uint64(r & 63)
+    g2 = np.zeros(n_views, dtype=np.int64)
+    ub2, cbits = np.zeros(n_words, dtype=np.uint64), np.zeros(n_words, dtype=np.uint64)
+    pair, pair_order = np.zeros(2, dtype=np.int64), np.zeros(n_views, dtype=np.int64)
+    if k == 1:
+        best = np.argmax(gain0)
+        if gain0[best] >= thr:
+            out[0] = best
+            return FOUND
+        return NONE
+    if k == 2:
+        if _pair(gain0, ubits, 0, thr, excluded, gain0, overlap, bits, w, ctz, pair_order, cbits, pair):
+            out[:] = pair
+            return FOUND
+        return NONE
+    # nodes with three or more views to go; their children with two to go are priced by _pair
     cnt = np.zeros(n_rows, dtype=np.int32)
     gain = gain0.copy()
-    excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
     order = np.zeros((k, n_views), dtype=np.int64)
     n_cand = np.zeros(k, dtype=np.int64)
     pos = np.zeros(k, dtype=np.int64)
@@ -200,89 +289,96 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     by_allowed = np.zeros(n_rows, dtype=np.int64)
     hist = np.zeros(n_views + 1, dtype=np.int64)
     listed = np.zeros(n_views, dtype=np.bool_)
-    ubits = np.zeros(n_words, dtype=np.uint64)
-    cbits = np.zeros(n_words, dtype=np.uint64)
-    nodes, d, expand = 0, 0, True
+    taken = np.zeros(n_views, dtype=np.bool_)
+    steps, d, expand = 0, 0, True
     while True:
         if expand:
             expand = False
-            nodes += 1
-            if (nodes & 63) == 0:
-                with objmode(now="float64"):
-                    now = time.perf_counter()
-                if now > deadline or stop[0]:
-                    return STOPPED
+            steps += 1
+            if (steps & 15) == 0 and _late(deadline, stop):
+                return STOPPED
             m = k - d
-            if m == 1:  # one view to go: the largest gain decides
-                best = -1
-                for v in range(n_views):
-                    if excluded[v] == 0 and (best < 0 or gain[v] > gain[best]):
-                        best = v
-                if best >= 0 and cov[d] + gain[best] >= thr:
-                    chosen[d] = best
-                    out[:] = chosen
-                    return FOUND
-                if d == 0:
-                    return NONE
-                d -= 1
-                continue
             n_unc = 0
             for r in range(n_rows):
                 if cnt[r] == 0:
                     uncovered[n_unc] = r
                     n_unc += 1
-            n = 0
-            if m == 2:  # every allowed view, largest gain first; pairs are priced exactly below
+            if m == 3:
                 ubits[:] = 0
                 for t in range(n_unc):
                     r = uncovered[t]
                     ubits[r >> 6] |= np.uint64(1) << np.uint64(r & 63)
-                for v in range(n_views):
-                    if excluded[v] == 0 and gain[v] > 0:
-                        order[d, n] = v
-                        n += 1
-            else:
-                # uncovered classes by their number of allowed views (counting sort); with none, lost
-                hist[:] = 0
-                lost = 0
+            n = 0
+            # uncovered classes by their number of allowed views (counting sort); with none, lost
+            hist[:] = 0
+            lost = 0
+            for t in range(n_unc):
+                r = uncovered[t]
+                a = 0
+                for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                    if excluded[cv_indices[q]] == 0:
+                        a += 1
+                allowed[r] = a
+                hist[a] += 1
+                if a == 0:
+                    lost += w[r]
+            if lost <= slack:
+                start = 0
+                for a in range(n_views + 1):
+                    h = hist[a]
+                    hist[a] = start
+                    start += h
                 for t in range(n_unc):
                     r = uncovered[t]
-                    a = 0
+                    by_allowed[hist[allowed[r]]] = r
+                    hist[allowed[r]] += 1
+                # packing: classes whose allowed views are disjoint need one view each, so the
+                # m views cover at most the m heaviest of them and leave the rest
+                taken[:] = False
+                packed, top[:m] = 0, 0
+                for t in range(n_unc):
+                    r = by_allowed[t]
+                    if allowed[r] == 0:
+                        continue
+                    free = True
                     for q in range(cv_indptr[r], cv_indptr[r + 1]):
-                        if excluded[cv_indices[q]] == 0:
-                            a += 1
-                    allowed[r] = a
-                    hist[a] += 1
-                    if a == 0:
-                        lost += w[r]
-                if lost <= slack:
-                    start = 0
-                    for a in range(n_views + 1):
-                        h = hist[a]
-                        hist[a] = start
-                        start += h
-                    for t in range(n_unc):
-                        r = uncovered[t]
-                        by_allowed[hist[allowed[r]]] = r
-                        hist[allowed[r]] += 1
-                    # Q: the rarest classes until leaving all of them uncovered breaks the slack
-                    acc = lost
-                    listed[:] = False
-                    for t in range(n_unc):
-                        r = by_allowed[t]
-                        if allowed[r] == 0:
-                            continue
-                        for q in range(cv_indptr[r], cv_indptr[r + 1]):
-                            u = cv_indices[q]
-                            if excluded[u] == 0 and not listed[u]:
-                                listed[u] = True
-                                order[d, n] = u
-                                n += 1
-                        acc += w[r]
-                        if acc > slack:
+                        if taken[cv_indices[q]] and excluded[cv_indices[q]] == 0:
+                            free = False
                             break
-                    if acc <= slack:  # everything reachable fits the slack: k - 1 views would do
-                        n = 0
+                    if not free:
+                        continue
+                    for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                        taken[cv_indices[q]] = True
+                    packed += w[r]
+                    x = w[r]
+                    if x > top[m - 1]:
+                        j = m - 1
+                        while j > 0 and top[j - 1] < x:
+                            top[j] = top[j - 1]
+                            j -= 1
+                        top[j] = x
+                    if lost + packed - top[:m].sum() > slack:
+                        lost = slack + 1
+                        break
+            if lost <= slack:
+                # Q: the rarest classes until leaving all of them uncovered breaks the slack
+                acc = lost
+                listed[:] = False
+                for t in range(n_unc):
+                    r = by_allowed[t]
+                    if allowed[r] == 0:
+                        continue
+                    for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                        u = cv_indices[q]
+                        if excluded[u] == 0 and not listed[u]:
+                            listed[u] = True
+                            order[d, n] = u
+                            n += 1
+                    acc += w[r]
+                    if acc > slack:
+                        break
+                if acc <= slack:  # everything reachable fits the slack: k - 1 views would do
+                    n = 0
             sub = order[d, :n].copy()
             order[d, :n] = sub[np.argsort(-gain[sub], kind="mergesort")]
             n_cand[d] = n
@@ -297,8 +393,6 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
         nxt = -1
         while pos[d] < n_cand[d]:
             c = order[d, pos[d]]
-            if m == 2 and (pos[d] + 1 >= n_cand[d] or cov[d] + gain[c] + gain[order[d, pos[d] + 1]] < thr):
-                break  # all allowed views are listed by gain: no later pair reaches the target
             pos[d] += 1
             top[:m - 1] = 0
             for u in range(n_views):
@@ -314,27 +408,18 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             if cov[d] + gain[c] + top[:m - 1].sum() < thr:
                 excluded[c] = d + 1
                 continue
-            if m == 2:  # the partner of c, priced exactly: gain(u) minus u ∩ c ∩ uncovered
-                need = thr - cov[d] - gain[c]
-                masked = False
-                for u in range(n_views):
-                    if excluded[u] != 0 or u == c or _after(u, c, gain, gain0, overlap) < need:
-                        continue
-                    if not masked:
-                        masked = True
-                        for t in range(n_words):
-                            cbits[t] = bits[c, t] & ubits[t]
-                    x = gain[u]
-                    for t in range(n_words):
-                        word = bits[u, t] & cbits[t]
-                        if word:
-                            x -= _weight_of(word, t * 64, w, ctz)
-                    if x >= need:
-                        chosen[d] = c
-                        chosen[d + 1] = u
-                        out[:] = chosen
-                        return FOUND
-                excluded[c] = d + 1
+            if m == 3:  # the child has two views to go: price its pairs without updating the state
+                steps += 1
+                if (steps & 15) == 0 and _late(deadline, stop):
+                    return STOPPED
+                excluded[c] = d + 1  # neither its own partner nor one of the later siblings'
+                _child(c, gain, ubits, excluded, bits, w, ctz, g2, ub2)
+                if _pair(g2, ub2, cov[d] + gain[c], thr, excluded, gain0, overlap, bits, w, ctz, pair_order, cbits,
+                         pair):
+                    chosen[d] = c
+                    out[:d + 1] = chosen[:d + 1]
+                    out[d + 1:] = pair
+                    return FOUND
                 continue
             nxt = c
             break
