@@ -110,3 +110,30 @@ def test_implied_rows_match_brute_force(seed):
                          shape=(len(sets), n_cols))
     expected = [any(m < s for m in sets) for s in sets]
     assert _dominated_rows(rows, chunk=37).tolist() == expected and any(expected)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_branch_and_bound_raises_the_bound_to_the_optimum(seed):
+    import time
+
+    import numpy as np
+
+    inst = random_instance(seed + 60, views=12)
+    for rcc in (1.0, 0.9):
+        opt = brute_force(inst, rcc)
+        b = best._Best(time.perf_counter(), None)
+        b.offer(planners.heuristic(inst, "greedy", rcc).views, "greedy")
+        best.branch_and_bound(inst, rcc, b, float("inf"), np.zeros(1, dtype=np.int64))
+        assert b.bound == opt == len(b.views) and b.proven()
+
+
+def test_a_failing_branch_and_bound_leaves_the_other_components_plan(monkeypatch):
+    from viewplan.planners import branch
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("broken on purpose")
+
+    monkeypatch.setattr(branch, "prepare", broken)
+    inst = random_instance(5, views=11)
+    p = methods.plan(inst, "best", 1.0, time_limit=5)
+    assert p.n_views == brute_force(inst, 1.0) and any("branch and bound failed (RuntimeError)" in t for t in p.trace)

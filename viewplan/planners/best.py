@@ -24,6 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..coverage import Instance
+from ..errors import ViewplanError
 from . import branch, exact, greedy, heuristic
 from .prune import coverage_of, prune
 from .record import RCC_TOLERANCE, Plan, meets
@@ -34,8 +35,10 @@ BEAM_WIDTH = 8
 #: The branch and bound is skipped when its pairwise overlaps (sum over face classes of the squared
 #: number of views seeing them) would cost more than this many steps: many candidates on a big mesh.
 BRANCH_MAX_PAIR_STEPS = 4e9
-#: ... and when they would take more than a tenth of the time limit (at about 1e9 steps a second).
+#: ... and when they would take more than a tenth of the time limit (at about 1e9 steps a second),
+#: or with more candidates than this (its two V x V overlap tables: 144 MB at 3,000).
 BRANCH_PAIR_STEPS_PER_S = 1e8
+BRANCH_MAX_VIEWS = 3000
 
 
 class _Best:
@@ -178,11 +181,12 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
     best = _Best(t0, progress)
     stop, failed = np.zeros(1, dtype=np.int64), []
     worker = None
-    if _pair_steps(instance) <= min(BRANCH_MAX_PAIR_STEPS, BRANCH_PAIR_STEPS_PER_S * time_limit):
+    if (instance.n_views <= BRANCH_MAX_VIEWS
+            and _pair_steps(instance) <= min(BRANCH_MAX_PAIR_STEPS, BRANCH_PAIR_STEPS_PER_S * time_limit)):
         def run_branch():
             try:
                 branch_and_bound(instance, rcc, best, deadline, stop)
-            except BaseException as exc:  # re-raised in the caller's thread
+            except Exception as exc:  # a cancellation is re-raised in the caller's thread
                 failed.append(exc)
 
         worker = threading.Thread(target=run_branch, name="viewplan-branch", daemon=True)
@@ -195,20 +199,23 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
         stop[0] = 1
         if worker is not None:  # it stops within a few hundred nodes, or at the end of its set-up
             worker.join(max(0.2, deadline + 0.05 * time_limit - time.perf_counter()))
-    with best.lock:  # a late report from the search, if any, goes nowhere
-        best.progress, history = None, [list(h) for h in best.history]
+    notes = [f"reductions: {best.stats}"] if best.stats else []
     if failed:
-        raise failed[0]
-    optimal, lp_bound, stats = best.exact_optimal, best.lp_bound, best.stats
+        if isinstance(failed[0], ViewplanError):
+            raise failed[0]
+        notes.append(f"branch and bound failed ({type(failed[0]).__name__}); the other components' plan stands")
     n = len(best.views or [])
-    optimal = bool(optimal or (n and best.bound >= n))
+    optimal = bool(best.exact_optimal or (n and best.bound >= n))
     if optimal:
         best.bound_at_least(n)
-    return Plan(method="best", views=list(best.views or []), coverage=coverage_of(instance, best.views or []),
-                rcc=rcc, n_candidates=instance.n_views, seconds=time.perf_counter() - t0, optimal=optimal,
-                lower_bound=best.bound, lp_bound=lp_bound, found_by=best.found_by, history=history,
-                params={"time_limit": time_limit, "beam_width": beam_width},
-                trace=[f"reductions: {stats}"] if stats else [])
+    with best.lock:  # a late report from the search, if any, changes nothing returned
+        best.progress = None
+        views, bound, found_by = list(best.views or []), best.bound, best.found_by
+        history = [list(h) for h in best.history]
+    return Plan(method="best", views=views, coverage=coverage_of(instance, views), rcc=rcc,
+                n_candidates=instance.n_views, seconds=time.perf_counter() - t0, optimal=optimal,
+                lower_bound=bound, lp_bound=best.lp_bound, found_by=found_by, history=history,
+                params={"time_limit": time_limit, "beam_width": beam_width}, trace=notes)
 
 
 def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heuristic_deadline: float,
