@@ -85,3 +85,19 @@ def test_small_overlapping_caps(seed, rcc):
         assert branch.search(problem, k, rcc, float("inf")) == (branch.NONE, [])
     status, views = branch.search(problem, opt, rcc, float("inf"))
     assert status == branch.FOUND and len(views) == opt and meets(coverage_of(inst, views), rcc)
+
+
+def test_at_full_cover_a_sliver_face_is_not_skipped():
+    import scipy.sparse as sp
+
+    from viewplan import coverage
+    from viewplan import mesh as vm
+
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [5, 0, 0], [5 + 1e-6, 0, 0], [5, 1e-6, 0]], float)
+    m = vm.from_arrays(vertices, np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]]))
+    inst = coverage.Instance(m, sp.csr_matrix(np.array([[1, 1, 0], [0, 0, 1]], bool)))
+    assert meets(coverage_of(inst, [0]), 1.0)  # the float test's slack would let one view do
+    problem = branch.prepare(inst)
+    assert branch.search(problem, 1, 1.0, float("inf")) == (branch.NONE, [])
+    assert branch.search(problem, 2, 1.0, float("inf")) == (branch.FOUND, [0, 1])
+    assert branch.search(problem, 1, 0.99, float("inf")) == (branch.FOUND, [0])

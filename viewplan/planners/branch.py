@@ -14,8 +14,9 @@ the small plans typical of such RCCs, a depth-first search over view sets does, 
 - **last two views priced exactly**: with two views to go, each candidate c is tried with every
   partner u by bit sets over the uncovered classes, without updating the state.
 
-Weights are integers (areas scaled so the total is 2^52): the search is exact and a proof of
-"no" is not at the mercy of float summation order. Plans it finds are re-checked in floats.
+Weights are integers (areas scaled so the total is 2^52, at least 1 each): the search is exact and
+a proof of "no" is not at the mercy of float summation order. Plans it finds are re-checked in
+floats.
 """
 
 from __future__ import annotations
@@ -58,10 +59,13 @@ class Problem:
     bits: np.ndarray  # (V', ceil(R / 64)) uint64 classes each view sees
 
     def threshold(self, rcc: float) -> int:
-        """Integer weight a plan must reach; flooring each weight loses under 1 per class, so
-        R units of slack keep every truly complete plan above it."""
-        total = float(self.weights.sum())
-        return int(np.ceil(rcc * (1 - RCC_TOLERANCE) * total)) - len(self.weights)
+        """Integer weight a plan must reach. At RCC 1, every class (as the MILP's set cover: the
+        float test's relative slack would let a plan skip a sliver face). Below, the float test's
+        target (as the MILP's), less R units: rounding moves each weight by under one unit, so
+        no plan that meets the RCC falls below."""
+        if rcc >= 1.0:
+            return int(self.weights.sum())
+        return int(np.ceil(rcc * (1 - RCC_TOLERANCE) * 2.0**52)) - len(self.weights)
 
 
 def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | None:
@@ -70,7 +74,7 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     faces = np.flatnonzero(instance.coverable)
     rows = instance.seen_csc[:, faces].T.tocsr()
     rows, areas, _ = exact._merge_identical(rows, instance.mesh.face_areas[faces])
-    w = np.floor(areas * (2.0**52 / areas.sum())).astype(np.int64)
+    w = np.maximum(1, np.floor(areas * (2.0**52 / areas.sum()))).astype(np.int64)  # a sliver still counts
     views = np.arange(instance.n_views)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
     dropped = _drop_dominated(rows, w, views, stop)
