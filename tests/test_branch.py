@@ -64,7 +64,7 @@ def test_plans_of_four_or_more_views_on_a_strip(seed, rcc):
 
 
 @pytest.mark.parametrize("seed", range(8))
-@pytest.mark.parametrize("rcc", [1.0, 0.9])
+@pytest.mark.parametrize("rcc", [1.0, 0.95, 0.9])
 def test_small_overlapping_caps(seed, rcc):
     import scipy.sparse as sp
     import trimesh
