@@ -9,16 +9,22 @@ from viewplan.planners import branch, coverage_of, meets
 from .helpers import brute_force, instance_from_quads, random_instance
 
 
+def assert_no_until(inst, rcc, opt):
+    """The search says no for every k below the brute-force optimum and gives a plan of opt distinct
+    views that meets the RCC at it."""
+    problem = branch.prepare(inst)
+    for k in range(1, opt):
+        assert branch.search(problem, k, rcc, float("inf")) == (branch.NONE, [])
+    status, views = branch.search(problem, opt, rcc, float("inf"))
+    assert status == branch.FOUND and len(set(views)) == len(views) == opt and meets(coverage_of(inst, views), rcc)
+
+
 @pytest.mark.parametrize("seed", range(8))
 @pytest.mark.parametrize("rcc", [1.0, 0.93, 0.7])
 def test_k_views_are_found_exactly_when_some_k_subset_reaches_the_rcc(seed, rcc):
     inst = random_instance(seed + 100, views=13)
     opt = brute_force(inst, rcc)
-    problem = branch.prepare(inst)
-    for k in range(1, opt):
-        assert branch.search(problem, k, rcc, float("inf")) == (branch.NONE, [])
-    status, views = branch.search(problem, opt, rcc, float("inf"))
-    assert status == branch.FOUND and len(set(views)) == opt and meets(coverage_of(inst, views), rcc)
+    assert_no_until(inst, rcc, opt)
 
 
 def test_dropped_views_see_a_subset_of_a_kept_one():
@@ -56,11 +62,7 @@ def test_plans_of_four_or_more_views_on_a_strip(seed, rcc):
     inst = instance_from_quads(10, views)
     opt = brute_force(inst, rcc)
     assert opt >= 4
-    problem = branch.prepare(inst)
-    for k in range(1, opt):
-        assert branch.search(problem, k, rcc, float("inf")) == (branch.NONE, [])
-    status, views = branch.search(problem, opt, rcc, float("inf"))
-    assert status == branch.FOUND and len(views) == opt and meets(coverage_of(inst, views), rcc)
+    assert_no_until(inst, rcc, opt)
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -80,11 +82,7 @@ def test_small_overlapping_caps(seed, rcc):
     inst = coverage.Instance(m, sp.csr_matrix(seen.T))
     opt = brute_force(inst, rcc)
     assert opt >= 4
-    problem = branch.prepare(inst)
-    for k in range(1, opt):
-        assert branch.search(problem, k, rcc, float("inf")) == (branch.NONE, [])
-    status, views = branch.search(problem, opt, rcc, float("inf"))
-    assert status == branch.FOUND and len(views) == opt and meets(coverage_of(inst, views), rcc)
+    assert_no_until(inst, rcc, opt)
 
 
 def test_at_full_cover_a_sliver_face_is_not_skipped():

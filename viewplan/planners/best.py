@@ -70,7 +70,7 @@ class _Best:
             return
         n = len(self.views)
         self.history.append([round(time.perf_counter() - self.t0, 4), n, self.bound])
-        if self.progress is not None and n is not None:
+        if self.progress is not None:
             self.progress({"stage": "planning", "episode": 0, "total": 0, "current_views": n, "best_views": n})
 
 

@@ -35,7 +35,7 @@ from .record import RCC_TOLERANCE
 
 FOUND, NONE, STOPPED = 1, 0, -1
 
-# the clock is read with the GIL held, every 64 nodes; numba warns that this section is not parallel
+# the clock is read with the GIL held, every 16 steps; numba warns that this section is not parallel
 warnings.filterwarnings("ignore", message="Code running in object mode", category=NumbaWarning)
 
 _DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
@@ -80,24 +80,24 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     dropped = _drop_dominated(rows, w, views, stop)
     if dropped is None:
         return None
-    rows, w, views, overlap = dropped
+    rows, w, views, overlap, gain0 = dropped
     n_rows, n_views = rows.shape
     cols = rows.T.tocsr()
     cols.sort_indices()
     sizes = np.diff(cols.indptr)
-    gain0 = np.where(sizes > 0, np.add.reduceat(w[cols.indices], np.minimum(cols.indptr[:-1], max(cols.nnz - 1, 0))), 0)
     bits = np.zeros((n_views, (n_rows + 63) // 64), dtype=np.uint64)
     view_of = np.repeat(np.arange(n_views), sizes)
     one_bits = np.left_shift(np.uint64(1), (cols.indices & 63).astype(np.uint64))
     np.bitwise_or.at(bits, (view_of, cols.indices >> 6), one_bits)
     i64 = np.int64
     return Problem(views, cols.indptr.astype(i64), cols.indices.astype(i64), rows.indptr.astype(i64),
-                   rows.indices.astype(i64), w, gain0.astype(i64), overlap, bits)
+                   rows.indices.astype(i64), w, gain0, overlap, bits)
 
 
 def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop: np.ndarray):
     """Drop views whose classes another view also sees (the lower index kept among equals), merge the
-    classes that differed only in them; the kept views' pairwise overlaps w(a ∩ b)."""
+    classes that differed only in them; the kept views' pairwise overlaps w(a ∩ b) and each one's
+    own weight (the overlaps' diagonal, which is then zeroed)."""
     rows.sort_indices()
     indptr, indices = rows.indptr.astype(np.int64), rows.indices.astype(np.int64)
     counts, overlap = _pair_overlaps(indptr, indices, w, rows.shape[1], stop)
@@ -108,11 +108,13 @@ def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop:
     inside = (counts == size[:, None]) & (idx[:, None] != idx[None, :])  # [a, b]: a ⊆ b
     smaller = (size[:, None] < size[None, :]) | ((size[:, None] == size[None, :]) & (idx[:, None] > idx[None, :]))
     keep = ~((inside & smaller).any(axis=1) | (size == 0))
+    own = np.diag(overlap).copy()
     np.fill_diagonal(overlap, 0)
     if keep.all():
-        return rows, w, views, overlap
+        return rows, w, views, overlap, own
+    # a kept view sees all or none of the classes merged here, so its own weight is unchanged
     rows, merged, _ = exact._merge_identical(rows[:, keep], w.astype(np.float64))
-    return rows, np.rint(merged).astype(np.int64), views[keep], overlap[np.ix_(keep, keep)]
+    return rows, np.rint(merged).astype(np.int64), views[keep], overlap[np.ix_(keep, keep)], own[keep]
 
 
 @njit(cache=True, nogil=True)
@@ -183,6 +185,24 @@ def _weight_of(word, base, w, ctz):
 def _after(u, c, gain, gain0, overlap):
     """Upper bound on what u adds after the chosen views and c (see the module docstring)."""
     return gain[u] - max(0, overlap[c, u] - min(gain0[c] - gain[c], gain0[u] - gain[u]))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _insert_top(top, m, x):
+    """Keep top[:m] the m largest values seen, in decreasing order."""
+    if x > top[m - 1]:
+        j = m - 1
+        while j > 0 and top[j - 1] < x:
+            top[j] = top[j - 1]
+            j -= 1
+        top[j] = x
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _set_bits(out, rows, n):
+    """Set the bits of the first n entries of ``rows`` in ``out``."""
+    for t in range(n):
+        out[rows[t] >> 6] |= np.uint64(1) << np.uint64(rows[t] & 63)
 
 
 @njit(cache=True, nogil=True)
@@ -263,8 +283,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     slack = total - thr
     excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
     ubits = np.zeros(n_words, dtype=np.uint64)
-    for r in range(n_rows):
-        ubits[r >> 6] |= np.uint64(1) << np.uint64(r & 63)
+    _set_bits(ubits, np.arange(n_rows), n_rows)
     g2 = np.zeros(n_views, dtype=np.int64)
     ub2, cbits = np.zeros(n_words, dtype=np.uint64), np.zeros(n_words, dtype=np.uint64)
     pair, pair_order = np.zeros(2, dtype=np.int64), np.zeros(n_views, dtype=np.int64)
@@ -309,9 +328,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                     n_unc += 1
             if m == 3:
                 ubits[:] = 0
-                for t in range(n_unc):
-                    r = uncovered[t]
-                    ubits[r >> 6] |= np.uint64(1) << np.uint64(r & 63)
+                _set_bits(ubits, uncovered, n_unc)
             n = 0
             # uncovered classes by their number of allowed views (counting sort); with none, lost
             hist[:] = 0
@@ -354,13 +371,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                     for q in range(cv_indptr[r], cv_indptr[r + 1]):
                         taken[cv_indices[q]] = True
                     packed += w[r]
-                    x = w[r]
-                    if x > top[m - 1]:
-                        j = m - 1
-                        while j > 0 and top[j - 1] < x:
-                            top[j] = top[j - 1]
-                            j -= 1
-                        top[j] = x
+                    _insert_top(top, m, w[r])
                     if lost + packed - top[:m].sum() > slack:
                         lost = slack + 1
                         break
@@ -402,13 +413,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             for u in range(n_views):
                 if excluded[u] != 0 or u == c:
                     continue
-                x = _after(u, c, gain, gain0, overlap)
-                if x > top[m - 2]:
-                    t = m - 2
-                    while t > 0 and top[t - 1] < x:
-                        top[t] = top[t - 1]
-                        t -= 1
-                    top[t] = x
+                _insert_top(top, m - 1, _after(u, c, gain, gain0, overlap))
             if cov[d] + gain[c] + top[:m - 1].sum() < thr:
                 excluded[c] = d + 1
                 continue
