@@ -212,67 +212,117 @@ def _late(deadline, stop):
     return now > deadline or stop[0] != 0
 
 
-@njit(cache=True, nogil=True)
-def _child(c, gain, ubits, excluded, bits, w, ctz, g2, ub2):
-    """The gains and uncovered bits after adding c, by bit sets (allowed views only; 0 elsewhere)."""
-    n_views, n_words = bits.shape
-    for t in range(n_words):
-        ub2[t] = ubits[t] & ~bits[c, t]
-    for u in range(n_views):
-        g2[u] = 0
-        if excluded[u] != 0 or gain[u] <= 0:
-            continue
-        x = gain[u]
-        for t in range(n_words):
-            word = bits[u, t] & bits[c, t] & ubits[t]
-            if word:
-                x -= _weight_of(word, t * 64, w, ctz)
-        g2[u] = x
+@njit(cache=True, nogil=True, inline="always")
+def _missing_over(rest, bits_u, w, ctz, limit):
+    """Whether the classes of ``rest`` that u does not see weigh more than ``limit``."""
+    x = 0
+    for t in range(len(rest)):
+        word = rest[t] & ~bits_u[t]
+        if word:
+            x += _weight_of(word, t * 64, w, ctz)
+            if x > limit:
+                return True
+    return False
 
 
 @njit(cache=True, nogil=True)
-def _pair(g, ubits, cov, thr, excluded, gain0, overlap, bits, w, ctz, order, cbits, pair):
-    """Two more views reaching thr from covered weight ``cov`` with gains ``g`` and uncovered
-    classes ``ubits``: each candidate c, largest gain first, is priced with every partner u exactly
-    (g[u] minus u ∩ c ∩ uncovered); writes the pair into ``pair`` and returns True when one does."""
-    n_views, n_words = bits.shape
-    mark = np.int64(n_views + 1)  # excludes the candidates tried, for the later ones; cleared on return
+def _scratch(n_views, n_words):
+    """Work arrays of `_pair`."""
+    u64, i64 = np.uint64, np.int64
+    return (np.zeros(n_words, dtype=u64), np.zeros(n_words, dtype=u64), np.zeros(n_views, dtype=i64),
+            np.zeros(2 * n_views, dtype=i64), np.zeros(n_views, dtype=np.int8))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _rarest_views(ub, skip, slack, cap, excluded, by_degree, w, cv_indptr, cv_indices, mark, out):
+    """The allowed views (but ``skip``) of the rarest classes of ``ub`` until those weigh more than
+    ``slack``, into ``out``: their number; -1 when all of ``ub`` fits the slack, -2 when they
+    would be more than ``cap``."""
     n = 0
-    for v in range(n_views):
-        if excluded[v] == 0 and g[v] > 0:
-            order[n] = v
-            n += 1
-    sub = order[:n].copy()
-    order[:n] = sub[np.argsort(-g[sub], kind="mergesort")]
-    found = False
+    acc = 0
+    for r in by_degree:
+        if not ub[r >> 6] & (np.uint64(1) << np.uint64(r & 63)):
+            continue
+        for q in range(cv_indptr[r], cv_indptr[r + 1]):
+            u = cv_indices[q]
+            if excluded[u] == 0 and u != skip and mark[u] == 0:
+                mark[u] = 1
+                out[n] = u
+                n += 1
+        acc += w[r]
+        if acc > slack or n > cap:
+            break
     for i in range(n):
-        c = order[i]
-        if i + 1 >= n or cov + g[c] + g[order[i + 1]] < thr:
-            break  # all allowed views are listed by gain: no later pair reaches the target
-        need = thr - cov - g[c]
-        masked = False
-        for u in range(n_views):
-            if excluded[u] != 0 or u == c or _after(u, c, g, gain0, overlap) < need:
-                continue
-            if not masked:
-                masked = True
-                for t in range(n_words):
-                    cbits[t] = bits[c, t] & ubits[t]
-            x = g[u]
+        mark[out[i]] = 0
+    return -2 if n > cap else (n if acc > slack else -1)
+
+
+@njit(cache=True, nogil=True)
+def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, by_degree, cv_indptr, cv_indices,
+          ctz, s, pair):
+    """Two more views after the chosen ones (and c0 when c0 >= 0) that add ``need``, leaving at
+    most ``slack`` uncovered; ``gain`` and ``ubits`` are the gains and uncovered classes before c0.
+    Writes them into ``pair``. The search's branching rule applies: one of the two sees one of the
+    rarest uncovered classes that together weigh more than the slack, so c runs over their views,
+    largest bound on its gain first; its partner over the views of the rarest classes c leaves
+    (over all views when those are many, as at RCC < 1), priced exactly by bit sets after a bound."""
+    n_views, n_words = bits.shape
+    ub, rest, bound, cand, mark = s
+    for t in range(n_words):
+        ub[t] = ubits[t] & ~bits[c0, t] if c0 >= 0 else ubits[t]
+    n_c = _rarest_views(ub, -1, slack, n_views, excluded, by_degree, w, cv_indptr, cv_indices, mark, cand)
+    if n_c == -1:  # nothing more is needed
+        pair[0], pair[1] = c0, c0
+        return True
+    b1, b2 = 0, 0  # the two largest bounds on an allowed view's gain after c0
+    for u in range(n_views):
+        bound[u] = 0
+        if excluded[u] == 0:
+            bound[u] = _after(u, c0, gain, gain0, overlap) if c0 >= 0 else gain[u]
+            if bound[u] > b1:
+                b1, b2 = bound[u], b1
+            elif bound[u] > b2:
+                b2 = bound[u]
+    sub = cand[:n_c].copy()
+    tried = np.int64(n_views + 1)  # a c tried is nobody's partner later; cleared on return
+    found = False
+    partners = cand[n_c:]
+    for c in sub[np.argsort(-bound[sub], kind="mergesort")]:
+        other = b2 if bound[c] == b1 else b1
+        if bound[c] + other < need:
+            break  # c runs by its bound: no later one reaches the need either
+        excluded[c] = tried
+        g = gain[c]  # c's gain after c0, exactly
+        if c0 >= 0:
             for t in range(n_words):
-                word = bits[u, t] & cbits[t]
+                word = bits[c, t] & bits[c0, t] & ubits[t]
                 if word:
-                    x -= _weight_of(word, t * 64, w, ctz)
-            if x >= need:
+                    g -= _weight_of(word, t * 64, w, ctz)
+        if g + other < need:
+            continue
+        for t in range(n_words):
+            rest[t] = ub[t] & ~bits[c, t]
+        n_p = _rarest_views(rest, c, slack, n_views // 4, excluded, by_degree, w, cv_indptr, cv_indices, mark,
+                            partners)
+        if n_p == -1:  # c alone is enough
+            pair[0], pair[1] = c, c
+            found = True
+            break
+        for j in range(n_views if n_p == -2 else n_p):
+            u = j if n_p == -2 else partners[j]
+            if excluded[u] != 0:
+                continue
+            # as `_after`, with u's gain after c0 bounded by bound[u] (the bound grows with it)
+            after = bound[u] - max(0, overlap[c, u] - min(gain0[c] - g, gain0[u] - bound[u]))
+            if after >= need - g and not _missing_over(rest, bits[u], w, ctz, slack):
                 pair[0], pair[1] = c, u
                 found = True
                 break
         if found:
             break
-        excluded[c] = mark
-    for i in range(n):
-        if excluded[order[i]] == mark:
-            excluded[order[i]] = 0
+    for c in sub:
+        if excluded[c] == tried:
+            excluded[c] = 0
     return found
 
 
@@ -284,9 +334,9 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
     ubits = np.zeros(n_words, dtype=np.uint64)
     _set_bits(ubits, np.arange(n_rows), n_rows)
-    g2 = np.zeros(n_views, dtype=np.int64)
-    ub2, cbits = np.zeros(n_words, dtype=np.uint64), np.zeros(n_words, dtype=np.uint64)
-    pair, pair_order = np.zeros(2, dtype=np.int64), np.zeros(n_views, dtype=np.int64)
+    pair = np.zeros(2, dtype=np.int64)
+    scratch = _scratch(n_views, n_words)
+    by_degree = np.argsort(np.diff(cv_indptr), kind="mergesort")
     if k == 1:
         best = np.argmax(gain0)
         if gain0[best] >= thr:
@@ -294,7 +344,8 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             return FOUND
         return NONE
     if k == 2:
-        if _pair(gain0, ubits, 0, thr, excluded, gain0, overlap, bits, w, ctz, pair_order, cbits, pair):
+        if _pair(gain0, ubits, -1, thr, slack, excluded, gain0, overlap, bits, w, by_degree, cv_indptr, cv_indices,
+                 ctz, scratch, pair):
             out[:] = pair
             return FOUND
         return NONE
@@ -422,9 +473,8 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                 if (steps & 15) == 0 and _late(deadline, stop):
                     return STOPPED
                 excluded[c] = d + 1  # neither its own partner nor one of the later siblings'
-                _child(c, gain, ubits, excluded, bits, w, ctz, g2, ub2)
-                if _pair(g2, ub2, cov[d] + gain[c], thr, excluded, gain0, overlap, bits, w, ctz, pair_order, cbits,
-                         pair):
+                if _pair(gain, ubits, c, thr - cov[d] - gain[c], slack, excluded, gain0, overlap, bits, w, by_degree,
+                         cv_indptr, cv_indices, ctz, scratch, pair):
                     chosen[d] = c
                     out[:d + 1] = chosen[:d + 1]
                     out[d + 1:] = pair
