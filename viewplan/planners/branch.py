@@ -234,13 +234,13 @@ def _scratch(n_views, n_words):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _rarest_views(ub, skip, slack, cap, excluded, by_degree, w, cv_indptr, cv_indices, mark, out):
-    """The allowed views (but ``skip``) of the rarest classes of ``ub`` until those weigh more than
-    ``slack``, into ``out``: their number; -1 when all of ``ub`` fits the slack, -2 when they
-    would be more than ``cap``."""
+def _rarest_views(ub, skip, slack, cap, excluded, classes, w, cv_indptr, cv_indices, mark, out):
+    """The allowed views (but ``skip``) of the classes of ``ub``, taken in the order of ``classes``
+    (rarest first), until those weigh more than ``slack``, into ``out``: their number; -1 when
+    all of ``ub`` fits the slack, -2 when they would be more than ``cap``."""
     n = 0
     acc = 0
-    for r in by_degree:
+    for r in classes:
         if not ub[r >> 6] & (np.uint64(1) << np.uint64(r & 63)):
             continue
         for q in range(cv_indptr[r], cv_indptr[r + 1]):
@@ -258,37 +258,41 @@ def _rarest_views(ub, skip, slack, cap, excluded, by_degree, w, cv_indptr, cv_in
 
 
 @njit(cache=True, nogil=True)
-def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, by_degree, cv_indptr, cv_indices,
+def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, classes, cv_indptr, cv_indices,
           ctz, s, pair):
     """Two more views after the chosen ones (and c0 when c0 >= 0) that add ``need``, leaving at
     most ``slack`` uncovered; ``gain`` and ``ubits`` are the gains and uncovered classes before c0.
-    Writes them into ``pair``. The search's branching rule applies: one of the two sees one of the
+    ``classes`` lists (at least) those uncovered classes, rarest first. Writes the two views into
+    ``pair``. The search's branching rule applies: one of the two sees one of the
     rarest uncovered classes that together weigh more than the slack, so c runs over their views,
     largest bound on its gain first; its partner over the views of the rarest classes c leaves
-    (over all views when those are many, as at RCC < 1), priced exactly by bit sets after a bound."""
+    (over all views by their bound when those are many, as at RCC < 1), priced exactly by bit sets
+    after a bound."""
     n_views, n_words = bits.shape
     ub, rest, bound, cand, mark = s
     for t in range(n_words):
         ub[t] = ubits[t] & ~bits[c0, t] if c0 >= 0 else ubits[t]
-    n_c = _rarest_views(ub, -1, slack, n_views, excluded, by_degree, w, cv_indptr, cv_indices, mark, cand)
+    n_c = _rarest_views(ub, -1, slack, n_views, excluded, classes, w, cv_indptr, cv_indices, mark, cand)
     if n_c == -1:  # nothing more is needed
         pair[0], pair[1] = c0, c0
         return True
-    b1, b2 = 0, 0  # the two largest bounds on an allowed view's gain after c0
-    for u in range(n_views):
+    for u in range(n_views):  # bounds on each allowed view's gain after c0
         bound[u] = 0
         if excluded[u] == 0:
             bound[u] = _after(u, c0, gain, gain0, overlap) if c0 >= 0 else gain[u]
-            if bound[u] > b1:
-                b1, b2 = bound[u], b1
-            elif bound[u] > b2:
-                b2 = bound[u]
+    by_bound = np.argsort(-bound, kind="mergesort")
+    top = 0  # by_bound[top:] holds every view not tried or excluded
     sub = cand[:n_c].copy()
     tried = np.int64(n_views + 1)  # a c tried is nobody's partner later; cleared on return
     found = False
     partners = cand[n_c:]
     for c in sub[np.argsort(-bound[sub], kind="mergesort")]:
-        other = b2 if bound[c] == b1 else b1
+        while top < n_views and excluded[by_bound[top]] != 0:
+            top += 1
+        p = top  # c's best possible partner: the first view after it not tried
+        while p < n_views and (excluded[by_bound[p]] != 0 or by_bound[p] == c):
+            p += 1
+        other = bound[by_bound[p]] if p < n_views else 0
         if bound[c] + other < need:
             break  # c runs by its bound: no later one reaches the need either
         excluded[c] = tried
@@ -302,14 +306,18 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, by_de
             continue
         for t in range(n_words):
             rest[t] = ub[t] & ~bits[c, t]
-        n_p = _rarest_views(rest, c, slack, n_views // 4, excluded, by_degree, w, cv_indptr, cv_indices, mark,
-                            partners)
+        # at RCC 1 the partner sees the rarest class c leaves; below, the views of the rarest classes
+        # that outweigh the slack are most of them (and costly to list), so all views are scanned
+        cap = n_views // 4 if slack == 0 else 0
+        n_p = _rarest_views(rest, c, slack, cap, excluded, classes, w, cv_indptr, cv_indices, mark, partners)
         if n_p == -1:  # c alone is enough
             pair[0], pair[1] = c, c
             found = True
             break
         for j in range(n_views if n_p == -2 else n_p):
-            u = j if n_p == -2 else partners[j]
+            u = by_bound[j] if n_p == -2 else partners[j]
+            if n_p == -2 and bound[u] < need - g:
+                break  # by their bound, no later view adds enough
             if excluded[u] != 0:
                 continue
             # as `_after`, with u's gain after c0 bounded by bound[u] (the bound grows with it)
@@ -336,7 +344,6 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     _set_bits(ubits, np.arange(n_rows), n_rows)
     pair = np.zeros(2, dtype=np.int64)
     scratch = _scratch(n_views, n_words)
-    by_degree = np.argsort(np.diff(cv_indptr), kind="mergesort")
     if k == 1:
         best = np.argmax(gain0)
         if gain0[best] >= thr:
@@ -344,6 +351,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             return FOUND
         return NONE
     if k == 2:
+        by_degree = np.argsort(np.diff(cv_indptr), kind="mergesort")
         if _pair(gain0, ubits, -1, thr, slack, excluded, gain0, overlap, bits, w, by_degree, cv_indptr, cv_indices,
                  ctz, scratch, pair):
             out[:] = pair
@@ -364,6 +372,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     hist = np.zeros(n_views + 1, dtype=np.int64)
     listed = np.zeros(n_views, dtype=np.bool_)
     taken = np.zeros(n_views, dtype=np.bool_)
+    rarest = by_allowed[:0]
     steps, d, expand = 0, 0, True
     while True:
         if expand:
@@ -404,6 +413,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                     r = uncovered[t]
                     by_allowed[hist[allowed[r]]] = r
                     hist[allowed[r]] += 1
+                rarest = by_allowed[:n_unc]  # at m = 3, what its pairs scan (its children are not expanded)
                 # packing: classes whose allowed views are disjoint need one view each, so the
                 # m views cover at most the m heaviest of them and leave the rest
                 taken[:] = False
@@ -473,7 +483,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                 if (steps & 15) == 0 and _late(deadline, stop):
                     return STOPPED
                 excluded[c] = d + 1  # neither its own partner nor one of the later siblings'
-                if _pair(gain, ubits, c, thr - cov[d] - gain[c], slack, excluded, gain0, overlap, bits, w, by_degree,
+                if _pair(gain, ubits, c, thr - cov[d] - gain[c], slack, excluded, gain0, overlap, bits, w, rarest,
                          cv_indptr, cv_indices, ctz, scratch, pair):
                     chosen[d] = c
                     out[:d + 1] = chosen[:d + 1]
