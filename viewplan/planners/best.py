@@ -211,6 +211,9 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
     with best.lock:  # a late report from the search, if any, changes nothing returned
         best.progress = None
         views, bound, found_by = list(best.views or []), best.bound, best.found_by
+        # at RCC 1 the search demands every face; a heuristic plan that the float test's slack let
+        # skip a sliver face is still a plan, so the bound never passes it
+        bound = min(bound, len(views)) if views else bound
         history = [list(h) for h in best.history]
     return Plan(method="best", views=views, coverage=coverage_of(instance, views), rcc=rcc,
                 n_candidates=instance.n_views, seconds=time.perf_counter() - t0, optimal=optimal,
