@@ -81,6 +81,8 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     if dropped is None:
         return None
     rows, w, views, overlap, gain0 = dropped
+    heavy = np.argsort(-w, kind="stable")  # heaviest classes in the first words: checks that sum
+    rows, w = rows[heavy], w[heavy]  # missed weight up to the slack stop sooner
     n_rows, n_views = rows.shape
     cols = rows.T.tocsr()
     cols.sort_indices()
