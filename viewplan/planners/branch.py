@@ -11,8 +11,10 @@ the small plans typical of such RCCs, a depth-first search over view sets does, 
   ``gain(u | S) - w(u ∩ c ∩ uncovered)``, and that overlap is at least the pair's whole overlap
   ``w(u ∩ c)`` minus what S already covers of u or of c (submodularity; the pairwise overlaps are
   computed once);
-- **last two views priced exactly**: with two views to go, each candidate c is tried with every
-  partner u by bit sets over the uncovered classes, without updating the state.
+- **last two views by the same rule**: with two views to go, the first runs over the views of the
+  rarest uncovered classes and its partner over those of the rarest classes it leaves (below RCC 1
+  over all views, by bound), each priced by bit sets over the uncovered classes, without updating
+  the state.
 
 Weights are integers (areas scaled so the total is 2^52, at least 1 each): the search is exact and
 a proof of "no" is not at the mercy of float summation order. Plans it finds are re-checked in
