@@ -59,6 +59,7 @@ class Problem:
     gain0: np.ndarray  # (V',) int64 weight each view sees
     overlap: np.ndarray  # (V', V') int64 w(a ∩ b), 0 on the diagonal
     bits: np.ndarray  # (V', ceil(R / 64)) uint64 classes each view sees
+    merged: np.ndarray  # (R,) classes in their merged order, in which the search takes ties
 
     def threshold(self, rcc: float) -> int:
         """Integer weight a plan must reach. At RCC 1, every class (as the MILP's set cover: the
@@ -83,8 +84,12 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     if dropped is None:
         return None
     rows, w, views, overlap, gain0 = dropped
-    heavy = np.argsort(-w, kind="stable")  # heaviest classes in the first words: checks that sum
-    rows, w = rows[heavy], w[heavy]  # missed weight up to the slack stop sooner
+    # heaviest classes in the first words: checks that sum missed weight up to the slack stop
+    # sooner; the search still takes classes in their merged order (its ties, and so its plans)
+    heavy = np.argsort(-w, kind="stable")
+    rows, w = rows[heavy], w[heavy]
+    order = np.empty_like(heavy)
+    order[heavy] = np.arange(len(heavy))
     n_rows, n_views = rows.shape
     cols = rows.T.tocsr()
     cols.sort_indices()
@@ -95,7 +100,7 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     np.bitwise_or.at(bits, (view_of, cols.indices >> 6), one_bits)
     i64 = np.int64
     return Problem(views, cols.indptr.astype(i64), cols.indices.astype(i64), rows.indptr.astype(i64),
-                   rows.indices.astype(i64), w, gain0, overlap, bits)
+                   rows.indices.astype(i64), w, gain0, overlap, bits, order.astype(i64))
 
 
 def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop: np.ndarray):
@@ -151,7 +156,8 @@ def search(problem: Problem, k: int, rcc: float, deadline: float,
     out = np.full(k, -1, dtype=np.int64)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
     status = _search(k, p.threshold(rcc), int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr,
-                     p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, _CTZ, float(deadline), stop, out)
+                     p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, p.merged, _CTZ, float(deadline), stop,
+                     out)
     return status, (sorted({int(p.views[v]) for v in out}) if status == FOUND else [])
 
 
@@ -339,7 +345,7 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
 
 
 @njit(cache=True, nogil=True)
-def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, ctz,
+def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged, ctz,
             deadline, stop, out):
     n_views, n_rows, n_words = len(gain0), len(w), bits.shape[1]
     slack = total - thr
@@ -355,7 +361,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             return FOUND
         return NONE
     if k == 2:
-        by_degree = np.argsort(np.diff(cv_indptr), kind="mergesort")
+        by_degree = merged[np.argsort(np.diff(cv_indptr)[merged], kind="mergesort")]
         if _pair(gain0, ubits, -1, thr, slack, excluded, gain0, overlap, bits, w, by_degree, cv_indptr, cv_indices,
                  ctz, scratch, pair):
             out[:] = pair
@@ -386,7 +392,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                 return STOPPED
             m = k - d
             n_unc = 0
-            for r in range(n_rows):
+            for r in merged:
                 if cnt[r] == 0:
                     uncovered[n_unc] = r
                     n_unc += 1
