@@ -127,6 +127,18 @@ def test_branch_and_bound_raises_the_bound_to_the_optimum(seed):
         assert b.bound == opt == len(b.views) and b.proven()
 
 
+def test_the_bound_never_passes_the_plan():
+    """At RCC 1 the branch and bound may prove a bound above a plan the float test accepted (one
+    that skips a sliver face); the plan still stands, so the bound and its history stop at it."""
+    b = best._Best(0.0, None)
+    b.bound_at_least(4)
+    b.offer([0, 1, 2], "greedy")
+    assert b.bound == 3 and b.proven()
+    b.bound_at_least(5)
+    b.offer([0, 1], "greedy")
+    assert b.bound == 2 and all(bound <= n for _, n, bound in b.history)
+
+
 def test_a_failing_branch_and_bound_leaves_the_other_components_plan(monkeypatch):
     from viewplan.planners import branch
 

@@ -50,10 +50,13 @@ class _Best:
         self.lock = threading.Lock()  # the branch and bound reports from its own thread
         self.exact_optimal, self.lp_bound, self.stats = False, None, {}
 
+    # The bound never passes the best plan's size: at RCC 1 the branch and bound demands every face,
+    # while a heuristic plan that the float test's slack let skip a sliver face is still a plan.
     def offer(self, views, name: str) -> None:
         with self.lock:
             if views and (self.views is None or len(views) < len(self.views)):
                 self.views, self.found_by = list(views), name
+                self.bound = min(self.bound, len(views))
                 self._record()
 
     def proven(self) -> bool:
@@ -61,6 +64,8 @@ class _Best:
 
     def bound_at_least(self, bound: int) -> None:
         with self.lock:
+            if self.views:
+                bound = min(bound, len(self.views))
             if bound > self.bound:
                 self.bound = bound
                 self._record()
@@ -211,9 +216,6 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
     with best.lock:  # a late report from the search, if any, changes nothing returned
         best.progress = None
         views, bound, found_by = list(best.views or []), best.bound, best.found_by
-        # at RCC 1 the search demands every face; a heuristic plan that the float test's slack let
-        # skip a sliver face is still a plan, so the bound never passes it
-        bound = min(bound, len(views)) if views else bound
         history = [list(h) for h in best.history]
     return Plan(method="best", views=views, coverage=coverage_of(instance, views), rcc=rcc,
                 n_candidates=instance.n_views, seconds=time.perf_counter() - t0, optimal=optimal,
