@@ -88,8 +88,8 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     # sooner; the search still takes classes in their merged order (its ties, and so its plans)
     heavy = np.argsort(-w, kind="stable")
     rows, w = rows[heavy], w[heavy]
-    order = np.empty_like(heavy)
-    order[heavy] = np.arange(len(heavy))
+    merged = np.empty_like(heavy)
+    merged[heavy] = np.arange(len(heavy))
     n_rows, n_views = rows.shape
     cols = rows.T.tocsr()
     cols.sort_indices()
@@ -100,7 +100,7 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     np.bitwise_or.at(bits, (view_of, cols.indices >> 6), one_bits)
     i64 = np.int64
     return Problem(views, cols.indptr.astype(i64), cols.indices.astype(i64), rows.indptr.astype(i64),
-                   rows.indices.astype(i64), w, gain0, overlap, bits, order.astype(i64))
+                   rows.indices.astype(i64), w, gain0, overlap, bits, merged.astype(i64))
 
 
 def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop: np.ndarray):
