@@ -21,6 +21,21 @@ def test_exact_agrees_with_brute_force(seed, rcc):
     assert p.lp_bound <= p.n_views + 1e-9
 
 
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("rcc", [0.97, 0.95])
+@pytest.mark.parametrize("k", [1, 2])
+def test_partial_cover_forces_heavy_classes_and_stays_exact(seed, rcc, k):
+    # classes of a few faces outweigh a 3-5% slack: forced, with the classes they imply dropped
+    from viewplan.planners import exact
+
+    inst = random_instance(seed, views=10)
+    stats = exact.reduce(inst, rcc, k=k).stats
+    assert stats["forced_rows"] > 0 and stats["rows_covered_with_forced"] > 0
+    p = methods.plan(inst, "exact", rcc, views_per_face=k)
+    assert p.optimal and p.n_views == p.lower_bound == brute_force(inst, rcc, k)
+    assert planners.meets(coverage_of(inst, p.views, k), rcc)
+
+
 def greedy_trap():
     # quads 0..5; view 0 = {1,2,3,4} is largest, views 1 and 2 split the strip in halves
     return instance_from_quads(6, [[1, 2, 3, 4], [0, 1, 2], [3, 4, 5]])

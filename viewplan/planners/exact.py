@@ -4,7 +4,10 @@ RCC = 1 is set cover over the coverable faces; RCC < 1 is area-weighted partial 
 (``y_r <= sum x_v`` per face class, ``sum a_r y_r >= rcc * A(U)``). Before solving, faces
 seen by the same set of views are merged into one row; for set cover, a row whose view set
 strictly contains another row's is dropped (implied); a view whose rows are a subset of
-another view's is dropped (dominated, the lower index kept on ties). The solver is
+another view's is dropped (dominated, the lower index kept on ties). For partial cover, a class
+heavier than the area the RCC may leave uncovered must be covered: it becomes a set-cover row
+(``sum x >= 1``, no y), and a class whose views include all of a forced class's is covered with
+it, so it leaves the model and its area counts as covered. The solver is
 warm-started with the best heuristic plan and stopped at a time limit; the proven lower
 bound is always reported beside the best plan.
 """
@@ -29,21 +32,32 @@ class Reduced:
     weights: np.ndarray  # (R,) area of each face class
     views: np.ndarray  # (V',) original indices of the kept views
     stats: dict
+    forced: np.ndarray | None = None  # (R,) bool: classes every plan covers (partial cover only)
+    covered_weight: float = 0.0  # area of the classes dropped as covered with a forced one
+
+    @property
+    def total_weight(self) -> float:
+        """A(U): the area of every class, those dropped as covered included."""
+        return float(self.weights.sum()) + self.covered_weight
 
 
-def reduce(instance: Instance, full_cover: bool, deadline: float | None = None, k: int = 1) -> Reduced:
-    """Merge identical rows, drop implied rows (set cover only) and dominated views; past
-    ``deadline`` (``time.perf_counter()``) the dominance rounds stop (what they found stays valid).
-    With ``k`` > 1 views per face neither dominance holds (a dominated view may be needed to reach k),
-    so only identical rows merge."""
+def reduce(instance: Instance, rcc: float, deadline: float | None = None, k: int = 1) -> Reduced:
+    """Merge identical rows, drop implied rows and dominated views; past ``deadline``
+    (``time.perf_counter()``) the dominance rounds stop (what they found stays valid). Below RCC 1
+    the rows implied are those covered with a forced class (see the module docstring).
+    With ``k`` > 1 views per face view dominance does not hold (a dominated view may be needed to
+    reach k), and a row is implied only by a row whose views it contains and needs as many of."""
     mesh = instance.mesh
+    full_cover = rcc >= 1.0
     faces = np.flatnonzero(instance.coverable)
     cols = instance.seen_csc[:, faces].T.tocsr()  # (F_U, V) views seeing each face
     cols.sort_indices()
     stats = {"faces": len(faces), "views": instance.n_views}
     rows, weights, inverse = _merge_identical(cols, mesh.face_areas[faces])
     stats["distinct_rows"] = rows.shape[0]
-    if full_cover and k == 1:  # neighbouring faces have nearly equal view sets: cheap implied rows first
+    if not full_cover:
+        return _reduce_partial(rows, weights, rcc, k, deadline, stats)
+    if k == 1:  # neighbouring faces have nearly equal view sets: cheap implied rows first
         keep = ~_neighbour_implied(instance, faces, inverse, rows)
         rows, weights = rows[keep], weights[keep]
         stats["rows_after_neighbours"] = rows.shape[0]
@@ -53,7 +67,7 @@ def reduce(instance: Instance, full_cover: bool, deadline: float | None = None, 
             stats["dominance"] = "stopped at the time limit"
             break
         before = (rows.shape[0], len(views))
-        if full_cover and rows.shape[0]:
+        if rows.shape[0]:
             keep = ~_dominated_rows(rows, deadline)
             rows, weights = rows[keep], weights[keep]
         keep_v = ~_dominated_views(rows.T.tocsr(), deadline)
@@ -64,6 +78,64 @@ def reduce(instance: Instance, full_cover: bool, deadline: float | None = None, 
             break
     stats.update(rows=rows.shape[0], kept_views=len(views))
     return Reduced(rows, weights, views, stats)
+
+
+def _reduce_partial(rows: sp.csr_matrix, weights: np.ndarray, rcc: float, k: int, deadline: float | None,
+                    stats: dict) -> Reduced:
+    """Partial cover: force the classes heavier than the slack, drop the classes covered with a
+    forced one, then dominated views (k = 1), in rounds: a dropped view merges classes, which
+    can make them heavy."""
+    total = float(weights.sum())
+    slack = total - _target(rcc, total)  # leaving more than this uncovered misses the target
+    views, covered = np.arange(rows.shape[1]), 0.0
+    for _ in range(3):
+        if deadline is not None and time.perf_counter() > deadline:
+            stats["dominance"] = "stopped at the time limit"
+            break
+        before = (rows.shape[0], len(views))
+        forced = weights > slack
+        implied = _implied_by_forced(rows, forced, np.minimum(k, np.diff(rows.indptr)), deadline)
+        covered += float(weights[implied].sum())
+        rows, weights = rows[~implied], weights[~implied]
+        if k == 1:
+            keep_v = ~_dominated_views(rows.T.tocsr(), deadline)
+            rows, views = rows[:, keep_v].tocsr(), views[keep_v]
+            if not keep_v.all():
+                rows, weights, _ = _merge_identical(rows, weights)
+        if (rows.shape[0], len(views)) == before:
+            break
+    forced = weights > slack
+    stats.update(rows=rows.shape[0], kept_views=len(views), forced_rows=int(forced.sum()),
+                 rows_covered_with_forced=stats["distinct_rows"] - rows.shape[0])
+    return Reduced(rows, weights, views, stats, forced, covered)
+
+
+def _target(rcc: float, total: float) -> float:
+    """The area a plan must cover, as the float test checks it (a relative hair below rcc x total)."""
+    return rcc * total * (1 - 1e-9)
+
+
+def _implied_by_forced(rows: sp.csr_matrix, forced: np.ndarray, need: np.ndarray, deadline: float | None,
+                       chunk: int = 256) -> np.ndarray:
+    """(R,) rows whose views include all of a forced row's (another one), needing no more of them:
+    covered whenever that row is."""
+    out = np.zeros(rows.shape[0], dtype=bool)
+    f_idx = np.flatnonzero(forced)
+    if len(f_idx) == 0:
+        return out
+    a = rows.astype(np.float32)
+    size = np.diff(rows.indptr)
+    at = a.T.tocsc()
+    for start in range(0, len(f_idx), chunk):
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        h = f_idx[start:start + chunk]
+        inter = (a[h] @ at).tocoo()  # (chunk, R) views each row shares with each forced row
+        hit = (inter.data >= size[h][inter.row] - 0.5) & (h[inter.row] != inter.col)
+        hit &= need[inter.col] <= need[h][inter.row]
+        # two forced rows with equal view sets cannot both be here (rows are distinct sets)
+        out[inter.col[hit]] = True
+    return out
 
 
 def _merge_identical(rows: sp.csr_matrix, weights: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
@@ -159,11 +231,14 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     import highspy
 
     deadline = deadline if deadline is not None else time.perf_counter() + time_limit
-    full = rcc >= 1.0
-    red = reduce(instance, full, deadline=time.perf_counter() + 0.3 * max(0.0, deadline - time.perf_counter()), k=k)
-    r, v = red.rows.shape
+    red = reduce(instance, rcc, deadline=time.perf_counter() + 0.3 * max(0.0, deadline - time.perf_counter()), k=k)
     need = np.minimum(k, np.diff(red.rows.indptr)).astype(np.float64)  # per face class
-    target = rcc * float(red.weights.sum())
+    forced = np.ones(red.rows.shape[0], dtype=bool) if red.forced is None else red.forced
+    # what the free classes (the y columns) must add to the forced and the covered ones
+    target = _target(rcc, red.total_weight) - red.covered_weight - float(red.weights[forced].sum())
+    full = rcc >= 1.0 or target <= 0
+    light = np.flatnonzero(~forced)
+    r, v = len(light), red.rows.shape[1]
 
     h = _quiet_highs(highspy)
     h.setOptionValue("time_limit", max(0.05, deadline - time.perf_counter()))
@@ -175,22 +250,27 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     h.cbSimplexInterrupt += stop_at_deadline
     h.cbMipInterrupt += stop_at_deadline
     h.setOptionValue("mip_rel_gap", 0.0)
+    if k > 1:  # handed a warm start, its presolve has cut off the optimum here (HiGHS 1.16; a test)
+        h.setOptionValue("presolve", "off")
     if threads:
         h.setOptionValue("threads", int(threads))
     lp = highspy.HighsLp()
     inf = highspy.kHighsInf
     if full:
-        ncol, a = v, red.rows.astype(np.float64).tocsr()
-        row_lower, row_upper = need, np.full(r, inf)
+        ncol, a = v, red.rows[forced].astype(np.float64).tocsr()
+        row_lower, row_upper = need[forced], np.full(a.shape[0], inf)
         cost, upper = np.ones(v), np.ones(v)
     else:
-        # columns: x (v views) then y (r face classes); rows: need_r y_r - sum x <= 0, then sum a y >= target
+        # columns: x (v views) then y (r free classes); rows: sum x >= need_h per forced class h,
+        # need_r y_r - sum x <= 0 per free class r, then sum a y >= target
         ncol = v + r
-        cover = sp.hstack([-red.rows.astype(np.float64), sp.diags(need, format="csr")]).tocsr()
-        area_row = sp.csr_matrix(np.concatenate([np.zeros(v), red.weights])[None, :])
-        a = sp.vstack([cover, area_row]).tocsr()
-        row_lower = np.concatenate([np.full(r, -inf), [target * (1 - 1e-9)]])
-        row_upper = np.concatenate([np.zeros(r), [inf]])
+        n_forced = int(forced.sum())
+        hard = sp.hstack([red.rows[forced].astype(np.float64), sp.csr_matrix((n_forced, r))])
+        cover = sp.hstack([-red.rows[light].astype(np.float64), sp.diags(need[light], format="csr")])
+        area_row = sp.csr_matrix(np.concatenate([np.zeros(v), red.weights[light]])[None, :])
+        a = sp.vstack([hard, cover, area_row]).tocsr()
+        row_lower = np.concatenate([need[forced], np.full(r, -inf), [target]])
+        row_upper = np.concatenate([np.full(n_forced, inf), np.zeros(r), [inf]])
         cost, upper = np.concatenate([np.ones(v), np.zeros(r)]), np.ones(ncol)
     lp.num_col_, lp.num_row_ = ncol, a.shape[0]
     lp.col_cost_, lp.col_lower_, lp.col_upper_ = cost, np.zeros(ncol), upper
@@ -213,7 +293,7 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
         for view in _remap_warm_start(instance, red, warm_start, position):
             x0[position[view]] = 1.0
         if not full:
-            x0[v:] = (red.rows.astype(np.float64) @ x0[:v] >= need).astype(float)
+            x0[v:] = (red.rows[light].astype(np.float64) @ x0[:v] >= need[light]).astype(float)
         sol = highspy.HighsSolution()
         sol.col_value = x0
         sol.value_valid = True
