@@ -41,82 +41,36 @@ def edge_view_masks(face_edges, ef_indptr, ef_faces, seen_indptr, seen_rows, ve_
     return masks
 
 
-@njit(cache=True, inline="always")
-def _update_edge(e, covered, is_new, edge_face_count, edge_lengths, ef_indptr, ef_faces,
-                 seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split, popcount, delta_length, ptr, before,
-                 after):
-    """Move edge e's boundary contributions from before to after covering the new faces;
-    returns the change of the cover's own boundary length.
-
-    A candidate v's union X ∪ F_v covers ``c + k`` faces of e, k being the uncovered faces of e
-    that v sees: the bits of v's mask over e's uncovered faces or, on edges with many faces, a
-    walk of e's candidate list beside each face's (sorted) view list. Candidates that see every
-    face of e (from ``split[e]`` on) always cover all of it, so their term changes only when the
-    cover's own boundary on e does: inside a newly covered patch they are skipped.
-    """
-    n, length = edge_face_count[e], edge_lengths[e]
-    lo, hi = ef_indptr[e], ef_indptr[e + 1]
-    open_before, open_after, c0, k_new = 0, 0, 0, 0
-    for i in range(lo, hi):  # the covered count is read off the faces, so no state stores it
-        f = ef_faces[i]
-        bit = 1 << (i - lo) if i - lo < MASK_FACES else 0
-        if is_new[f]:
-            open_before |= bit
-            k_new += 1
-        elif covered[f]:
-            c0 += 1
-        else:
-            open_before |= bit
-            open_after |= bit
-    c1 = c0 + k_new
-    b0, b1 = _boundary(c0, n), _boundary(c1, n)
-    # the candidate's contribution for each k, before and after: few values, no branches below
-    for k in range(hi - lo + 1):
-        before[k] = length * (_boundary(c0 + k, n) - b0)
-        after[k] = length * (_boundary(c1 + k, n) - b1)
-    if hi - lo <= MASK_FACES:
-        for p in range(ve_indptr[e], split[e]):
-            m = masks[p]
-            delta_length[ve_rows[p]] += after[popcount[m & open_after]] - before[popcount[m & open_before]]
-        if b0 != b1:  # a full mask holds every open face: one term for all of them
-            d = after[popcount[open_after]] - before[popcount[open_before]]
-            for p in range(split[e], ve_indptr[e + 1]):
-                delta_length[ve_rows[p]] += d
-    else:
-        for i in range(lo, hi):
-            ptr[i - lo] = seen_indptr[ef_faces[i]]
-        for p in range(ve_indptr[e], ve_indptr[e + 1]):
-            v = ve_rows[p]
-            kb, ka = 0, 0
-            for i in range(lo, hi):
-                f = ef_faces[i]
-                q = ptr[i - lo]
-                if q < seen_indptr[f + 1] and seen_rows[q] == v:
-                    ptr[i - lo] = q + 1
-                    if not covered[f]:
-                        kb += 1
-                        if not is_new[f]:
-                            ka += 1
-            delta_length[v] += after[ka] - before[kb]
-    return length * (b1 - b0)
+#: Face states in the kernel's view of the covered mask (a bool array seen as uint8).
+_OPEN, _COVERED, _NEW = 0, 1, 2
 
 
 @njit(cache=True)
-def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, covered, is_new,
+def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, state,
                 ef_indptr, ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split,
                 gain, overlap, delta_length, edge_mark):
     """Mark faces ``new`` covered and update every per-candidate quantity; returns ΔL of the cover.
 
+    ``state`` is the (F,) covered mask as uint8; the new faces read 2 while their edges are
+    updated (one load per face tells open, covered and new apart) and 1 on return.
     ``seen_indptr/seen_rows`` is the views x faces matrix in CSC (view lists per face, sorted),
     ``ve_indptr/ve_rows/masks/split`` the candidates seeing some face of each edge with their
     masks (:attr:`viewplan.coverage.Instance.edge_candidates`), ``ef_*`` the faces of each edge;
-    ``is_new`` (F,) and ``edge_mark`` (E,) are all-zero scratch.
+    ``edge_mark`` (E,) is all-zero scratch.
+
+    Per touched edge e, a candidate v's union X ∪ F_v covers ``c + k`` faces of e, k being the
+    uncovered faces of e that v sees: the bits of v's mask over e's uncovered faces or, on edges
+    with many faces, a walk of e's candidate list beside each face's (sorted) view list; its term
+    moves from before to after covering the new faces. Candidates that see every face of e (from
+    ``split[e]`` on) always cover all of it, so their term changes only when the cover's own
+    boundary on e does: inside a newly covered patch they are skipped. The edge loop is written
+    out here rather than called: as a function (even inlined) it cost 40% of an add.
     """
     touched = np.empty(3 * len(new), dtype=np.int64)
     n_touched = 0
     widest = 1
     for f in new:
-        is_new[f] = 1
+        state[f] = _NEW
         for j in range(3):
             e = face_edges[f, j]
             if edge_mark[e] == 0:
@@ -129,13 +83,54 @@ def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, cove
     d_cover = 0.0
     for t in range(n_touched):
         e = touched[t]
-        d_cover += _update_edge(e, covered, is_new, edge_face_count, edge_lengths, ef_indptr,
-                                ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split, _POPCOUNT,
-                                delta_length, ptr, before, after)
         edge_mark[e] = 0
+        n, length = edge_face_count[e], edge_lengths[e]
+        lo, hi = ef_indptr[e], ef_indptr[e + 1]
+        open_before, open_after, c0, k_new = 0, 0, 0, 0
+        for i in range(lo, hi):  # the covered count is read off the faces, so no state stores it
+            st = state[ef_faces[i]]
+            bit = 1 << (i - lo) if i - lo < MASK_FACES else 0
+            if st == _NEW:
+                open_before |= bit
+                k_new += 1
+            elif st == _COVERED:
+                c0 += 1
+            else:
+                open_before |= bit
+                open_after |= bit
+        c1 = c0 + k_new
+        b0, b1 = _boundary(c0, n), _boundary(c1, n)
+        # the candidate's contribution for each k, before and after: few values, no branches below
+        for k in range(hi - lo + 1):
+            before[k] = length * (_boundary(c0 + k, n) - b0)
+            after[k] = length * (_boundary(c1 + k, n) - b1)
+        if hi - lo <= MASK_FACES:
+            for p in range(ve_indptr[e], split[e]):
+                m = masks[p]
+                delta_length[ve_rows[p]] += after[_POPCOUNT[m & open_after]] - before[_POPCOUNT[m & open_before]]
+            if b0 != b1:  # a full mask holds every open face: one term for all of them
+                d = after[_POPCOUNT[open_after]] - before[_POPCOUNT[open_before]]
+                for p in range(split[e], ve_indptr[e + 1]):
+                    delta_length[ve_rows[p]] += d
+        else:
+            for i in range(lo, hi):
+                ptr[i - lo] = seen_indptr[ef_faces[i]]
+            for p in range(ve_indptr[e], ve_indptr[e + 1]):
+                v = ve_rows[p]
+                kb, ka = 0, 0
+                for i in range(lo, hi):
+                    f = ef_faces[i]
+                    q = ptr[i - lo]
+                    if q < seen_indptr[f + 1] and seen_rows[q] == v:
+                        ptr[i - lo] = q + 1
+                        if state[f] != _COVERED:
+                            kb += 1
+                            if state[f] == _OPEN:
+                                ka += 1
+                delta_length[v] += after[ka] - before[kb]
+        d_cover += length * (b1 - b0)
     for f in new:  # gains and overlaps per candidate
-        covered[f] = True
-        is_new[f] = 0
+        state[f] = _COVERED
         for p in range(seen_indptr[f], seen_indptr[f + 1]):
             v = seen_rows[p]
             gain[v] -= face_areas[f]

@@ -125,6 +125,18 @@ class Instance:
         return m
 
     @cached_property
+    def view_index_dtype(self) -> type:
+        """The smallest integer type that holds a candidate index: the cover kernel streams
+        lists of them, and uint16 halves that memory traffic (a third off an add)."""
+        return np.uint16 if self.n_views <= np.iinfo(np.uint16).max else np.int32
+
+    @cached_property
+    def face_views(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR (F + 1,), (nnz,) :attr:`view_index_dtype`: the candidates that see each face, ascending."""
+        m = self.seen_csc
+        return frozen(m.indptr.astype(np.int64)), frozen(m.indices.astype(self.view_index_dtype))
+
+    @cached_property
     def view_edges(self) -> sp.csc_matrix:
         """(V, E) CSC int32: faces of each view on each edge (the uncovered counts at the start)."""
         mesh = self.mesh
@@ -168,7 +180,8 @@ class Instance:
 
         A mask has bit i set when the candidate sees the edge's i-th face (:attr:`edge_faces`).
 
-        Returns (nnz,) int32 candidates, (nnz,) uint8 masks, (E,) int64 split positions."""
+        Returns (nnz,) candidates (:attr:`view_index_dtype`), (nnz,) uint8 masks, (E,) int64 split
+        positions."""
         from ._kernels import MASK_FACES
 
         ef_indptr, ef_faces = self.edge_faces
@@ -181,7 +194,7 @@ class Instance:
         full = narrow & (masks.astype(np.int64) == (1 << np.minimum(n[cols], MASK_FACES)) - 1)
         order = np.lexsort((k.indices, full, cols))
         split = k.indptr[:-1].astype(np.int64) + np.bincount(cols[~full], minlength=k.shape[1])
-        return frozen(k.indices[order].astype(np.int32)), frozen(masks[order]), frozen(split)
+        return frozen(k.indices[order].astype(self.view_index_dtype)), frozen(masks[order]), frozen(split)
 
     @cached_property
     def initial(self) -> dict:
@@ -237,7 +250,6 @@ class CoverState:
         self.gain = start["gain"].copy()
         self.delta_length = start["delta_length"].copy()
         self._edge_mark = np.zeros(len(mesh.edges), dtype=np.int8)
-        self._face_mark = np.zeros(mesh.n_faces, dtype=np.int8)
 
     def copy(self) -> CoverState:
         """An independent copy."""
@@ -245,7 +257,7 @@ class CoverState:
         out.instance, out.area, out.length, out.chosen = self.instance, self.area, self.length, list(self.chosen)
         for name in self._ARRAYS:
             setattr(out, name, getattr(self, name).copy())
-        out._edge_mark, out._face_mark = self._edge_mark, self._face_mark  # all-zero scratch between calls
+        out._edge_mark = self._edge_mark  # all-zero scratch between calls
         return out
 
     _ARRAYS = ("covered", "overlap", "gain", "delta_length")
@@ -304,12 +316,12 @@ class CoverState:
         if len(new) == 0:
             return new
         self.area += float(mesh.face_areas[new].sum())
-        mc, ve = inst.seen_csc, inst.view_edges
+        fv_indptr, fv_views = inst.face_views
         ef_indptr, ef_faces = inst.edge_faces
         rows, masks, split = inst.edge_candidates
         self.length += cover_faces(new, mesh.face_areas, mesh.face_edges, mesh.edge_lengths, mesh.edge_face_count,
-                                   self.covered, self._face_mark, ef_indptr, ef_faces,
-                                   mc.indptr, mc.indices, ve.indptr, rows, masks, split,
+                                   self.covered.view(np.uint8), ef_indptr, ef_faces,
+                                   fv_indptr, fv_views, inst.view_edges.indptr, rows, masks, split,
                                    self.gain, self.overlap, self.delta_length, self._edge_mark)
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
         return new
