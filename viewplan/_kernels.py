@@ -64,7 +64,7 @@ def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, stat
     moves from before to after covering the new faces. Candidates that see every face of e (from
     ``split[e]`` on) always cover all of it, so their term changes only when the cover's own
     boundary on e does: inside a newly covered patch they are skipped. The edge loop is written
-    out here rather than called: as a function (even inlined) it cost 40% of an add.
+    out here rather than called: as a function (even marked inline) it cost a third of an add.
     """
     touched = np.empty(3 * len(new), dtype=np.int64)
     n_touched = 0
