@@ -99,3 +99,40 @@ def test_at_full_cover_a_sliver_face_is_not_skipped():
     assert branch.search(problem, 1, 1.0, float("inf")) == (branch.NONE, [])
     assert branch.search(problem, 2, 1.0, float("inf")) == (branch.FOUND, [0, 1])
     assert branch.search(problem, 1, 0.99, float("inf")) == (branch.FOUND, [0])
+
+
+def random_minimal_plan(inst, rcc, views, rng):
+    """Views in a random order until the RCC holds, then each dropped (latest first) while it still does."""
+    plan = []
+    for v in rng.permutation(views):
+        plan.append(int(v))
+        if meets(coverage_of(inst, plan), rcc):
+            break
+    for v in list(reversed(plan)):
+        if meets(coverage_of(inst, [u for u in plan if u != v]), rcc):
+            plan.remove(v)
+    return plan
+
+
+@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize("rcc", [1.0, 0.9])
+def test_recover_finds_a_smaller_plan_exactly_when_some_swap_has_one(seed, rcc):
+    import itertools
+
+    inst = random_instance(seed + 200, views=14)
+    problem = branch.prepare(inst)
+    plan = random_minimal_plan(inst, rcc, problem.views, np.random.default_rng(seed))
+    seen, areas = inst.seen.toarray(), inst.mesh.face_areas
+
+    def reaches(views):
+        return meets(areas[seen[views].any(axis=0)].sum() / inst.coverable_area, rcc)
+
+    for remove in (3, 4):
+        expected = len(plan) >= remove and any(
+            reaches([v for v in plan if v not in drop] + list(new))
+            for drop in itertools.combinations(plan, remove)
+            for new in itertools.combinations(range(inst.n_views), remove - 1))
+        found = branch.recover(problem, plan, rcc, remove, float("inf"))
+        assert (found is not None) == expected
+        if found is not None:
+            assert len(set(found)) == len(found) < len(plan) and meets(coverage_of(inst, found), rcc)

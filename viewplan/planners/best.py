@@ -5,7 +5,8 @@ Components, cheapest first, each seeing the deadline:
 1. the greedy family (greedy, alternating-λ, textbook greedy);
 2. a beam search over λ sequences (the paper's action space, Λ = {0, 1}) from the best starts;
 3. multistart greedy (NBV(0) from every single-view start);
-4. local search on the best plan: drop redundant views, then replace any two views by one;
+4. local search on the best plan: drop redundant views, replace any two views by one, then
+   re-cover after removing three or four (:func:`recover`);
 5. the exact solver (:mod:`.exact`), warm-started with the best plan, for the rest of the time.
 
 Beside them, on the second core from the start, a branch and bound over view sets
@@ -49,6 +50,7 @@ class _Best:
         self.history: list[list] = []
         self.lock = threading.Lock()  # the branch and bound reports from its own thread
         self.exact_optimal, self.lp_bound, self.stats = False, None, {}
+        self.problem = None  # the branch and bound's set-up, once its thread has made it
 
     # The bound never passes the best plan's size: at RCC 1 the branch and bound demands every face,
     # while a heuristic plan that the float test's slack let skip a sliver face is still a plan.
@@ -154,11 +156,31 @@ def two_for_one(instance: Instance, views: list[int], rcc: float, deadline: floa
     return views
 
 
+#: Views removed at a time by :func:`recover` (each replaced by one fewer), smallest first.
+RECOVER_SIZES = (3, 4)
+
+
+def recover(instance: Instance, problem: branch.Problem, views: list[int], rcc: float, deadline: float,
+            stop: np.ndarray) -> list[int]:
+    """Re-cover after removing k: while some k views of the plan (k in :data:`RECOVER_SIZES`) can
+    be replaced by k - 1 (:func:`branch.recover`, an exact search per subset), take that plan."""
+    views = list(views)
+    improved = True
+    while improved and time.perf_counter() < deadline:
+        improved = False
+        for remove in RECOVER_SIZES:
+            found = branch.recover(problem, views, rcc, remove, deadline, stop)
+            if found and len(found) < len(views) and meets(coverage_of(instance, found), rcc):
+                views, improved = found, True
+                break
+    return views
+
+
 def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: float, stop: np.ndarray) -> None:
     """Prove k views too few for k = best.bound, best.bound + 1, ... (each proof raises the bound)
     until k views reach the RCC (that plan is optimal) or k reaches the best plan (it is optimal);
     stops at ``deadline`` or once ``stop[0]`` is set."""
-    problem = branch.prepare(instance, stop)
+    problem = best.problem = branch.prepare(instance, stop)
     k = best.bound
     while problem is not None and not stop[0] and not (best.views and k >= len(best.views)):
         status, views = branch.search(problem, k, rcc, deadline, stop)
@@ -197,7 +219,7 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
         worker = threading.Thread(target=run_branch, name="viewplan-branch", daemon=True)
         worker.start()
     try:
-        _portfolio(instance, rcc, best, deadline, heuristic_deadline, beam_width)
+        _portfolio(instance, rcc, best, deadline, heuristic_deadline, beam_width, stop)
         if worker is not None and not best.proven():  # the search may still prove it in the time left
             worker.join(max(0.0, deadline - time.perf_counter()))
     finally:
@@ -224,7 +246,7 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
 
 
 def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heuristic_deadline: float,
-               beam_width: int) -> None:
+               beam_width: int, stop: np.ndarray) -> None:
     """The heuristics, local search and the exact solver in turn, each reporting to ``best``."""
     for name in ("greedy", "alternating", "textbook-greedy"):
         p = heuristic(instance, name, rcc)
@@ -233,7 +255,9 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
     steps = [(f"beam-{beam_width}", lambda: beam(instance, rcc, beam_width, heuristic_deadline)),
              ("multistart-greedy", lambda: multistart(instance, rcc, heuristic_deadline)),
              ("+prune", lambda: prune(instance, best.views, rcc)),
-             ("+swap", lambda: two_for_one(instance, best.views, rcc, heuristic_deadline))]
+             ("+swap", lambda: two_for_one(instance, best.views, rcc, heuristic_deadline)),
+             ("+recover", lambda: recover(instance, best.problem, best.views, rcc, heuristic_deadline, stop)
+              if best.problem is not None else None)]
     for name, step in steps:
         if best.proven():  # one view always is a proven optimum: nothing can beat it
             break

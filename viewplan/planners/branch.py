@@ -90,12 +90,16 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     rows, w = rows[heavy], w[heavy]
     merged = np.empty_like(heavy)
     merged[heavy] = np.arange(len(heavy))
+    return _problem(views, rows, w, gain0, overlap, merged)
+
+
+def _problem(views, rows: sp.csr_matrix, w, gain0, overlap, merged) -> Problem:
+    """The search's arrays from the classes x views matrix and the weights and overlaps."""
     n_rows, n_views = rows.shape
     cols = rows.T.tocsr()
     cols.sort_indices()
-    sizes = np.diff(cols.indptr)
     bits = np.zeros((n_views, (n_rows + 63) // 64), dtype=np.uint64)
-    view_of = np.repeat(np.arange(n_views), sizes)
+    view_of = np.repeat(np.arange(n_views), np.diff(cols.indptr))
     one_bits = np.left_shift(np.uint64(1), (cols.indices & 63).astype(np.uint64))
     np.bitwise_or.at(bits, (view_of, cols.indices >> 6), one_bits)
     i64 = np.int64
@@ -159,6 +163,53 @@ def search(problem: Problem, k: int, rcc: float, deadline: float,
                      p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, p.merged, _CTZ, float(deadline), stop,
                      out)
     return status, (sorted({int(p.views[v]) for v in out}) if status == FOUND else [])
+
+
+def recover(problem: Problem, views, rcc: float, remove: int, deadline: float,
+            stop: np.ndarray | None = None) -> list[int] | None:
+    """Local search by the search itself: some ``remove`` views of the plan ``views`` (original
+    indices) replaced by ``remove - 1`` others. For each such subset, in order, the search asks
+    whether ``remove - 1`` views cover what the rest of the plan leaves short of the RCC, over
+    the classes the rest leaves uncovered. The first plan found, or None when no subset has one
+    (or past ``deadline``, or with a view the set-up dropped as dominated)."""
+    import itertools
+
+    p = problem
+    pos = {int(v): i for i, v in enumerate(p.views)}
+    views = [int(v) for v in views]
+    if remove < 2 or len(views) < remove or any(v not in pos for v in views):
+        return None
+    stop = np.zeros(1, dtype=np.int64) if stop is None else stop
+    idx = [pos[v] for v in views]
+    classes = sp.csr_matrix((np.ones(len(p.cv_indices), dtype=bool), p.cv_indices, p.cv_indptr),
+                            shape=(len(p.weights), len(p.views)))
+    rank = np.argsort(p.merged)  # each class's place in the merged order
+    thr = p.threshold(rcc)
+    for drop in itertools.combinations(range(len(idx)), remove):
+        if time.perf_counter() > deadline or stop[0]:
+            return None
+        rest = [idx[i] for i in range(len(idx)) if i not in drop]
+        covered = np.zeros(len(p.weights), dtype=bool)
+        for v in rest:
+            covered[p.vc_indices[p.vc_indptr[v]:p.vc_indptr[v + 1]]] = True
+        left = np.flatnonzero(~covered)
+        need = thr - int(p.weights[covered].sum())
+        if need <= 0:  # the rest is a plan already (prune finds those)
+            return sorted(int(p.views[v]) for v in rest)
+        sub, w = classes[left], p.weights[left]
+        _, overlap = _pair_overlaps(sub.indptr.astype(np.int64), sub.indices.astype(np.int64), w,
+                                         len(p.views), stop)
+        gain0 = np.diag(overlap).copy()
+        np.fill_diagonal(overlap, 0)
+        q = _problem(p.views, sub, w, gain0, overlap, np.argsort(rank[left], kind="stable"))
+        out = np.full(remove - 1, -1, dtype=np.int64)
+        status = _search(remove - 1, need, int(w.sum()), q.vc_indptr, q.vc_indices, q.cv_indptr, q.cv_indices,
+                         q.weights, q.gain0, q.overlap, q.bits, q.merged, _CTZ, float(deadline), stop, out)
+        if status == FOUND:
+            return sorted({int(p.views[v]) for v in rest + list(out)})
+        if status == STOPPED:
+            return None
+    return None
 
 
 @njit(cache=True, nogil=True)
