@@ -279,8 +279,16 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = a.indptr, a.indices, a.data
     lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = ncol, a.shape[0]
     h.passModel(lp)
+    t_lp = time.perf_counter()
     h.run()
-    lp_bound = float(h.getInfo().objective_function_value)
+    t_lp = time.perf_counter() - t_lp
+    # an interrupted LP's objective bounds nothing
+    solved = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+    lp_bound = float(h.getInfo().objective_function_value) if solved else 0.0
+    if deadline - time.perf_counter() < t_lp:
+        # the MIP solves that LP again at its root, where HiGHS heeds neither its time limit nor the
+        # interrupt (it ran 13 s past the deadline on turbine_blade): the LP's bound is the answer
+        return ExactResult([], False, max(1, int(np.ceil(lp_bound - 1e-6))), lp_bound, red.stats)
 
     # y_r may stay continuous for one view per face (y_r <= sum x, an integer); not for k, where
     # y_r = 1/k would credit a face seen once
