@@ -131,3 +131,29 @@ def test_multistart_greedy_is_the_best_greedy_rollout_over_starts():
             state.add(start)
             assert m.n_views <= len(greedy.run(inst, 1.0, lambda k: 0.0, state=state)[0].chosen)
         assert planners.meets(coverage_of(inst, m.views), 1.0)
+
+
+@pytest.mark.parametrize("rows", ["lower", "upper"])
+def test_the_bound_from_an_lp_s_duals_is_its_optimum_when_solved(rows):
+    # min x0 + 2 x1 + x2 with x0 + x1 >= 1.5 and x1 + x2 >= 1 (or both negated as <= rows), x in [0, 1]
+    import highspy
+    import scipy.sparse as sp
+
+    from viewplan.planners import exact
+
+    sign = 1.0 if rows == "lower" else -1.0
+    a = sp.csr_matrix(sign * np.array([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0]]))
+    inf = highspy.kHighsInf
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = 3, 2
+    lp.col_cost_, lp.col_lower_, lp.col_upper_ = np.array([1.0, 2.0, 1.0]), np.zeros(3), np.ones(3)
+    b = sign * np.array([1.5, 1.0])
+    lp.row_lower_, lp.row_upper_ = (b, np.full(2, inf)) if sign > 0 else (np.full(2, -inf), b)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = a.indptr, a.indices, a.data
+    lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = 3, 2
+    h = exact._quiet_highs(highspy)
+    h.passModel(lp)
+    h.run()
+    assert h.getInfo().objective_function_value == pytest.approx(2.5)  # x = (1, 0.5, 0.5)
+    assert exact._dual_bound(h, lp, a) == pytest.approx(2.5)

@@ -282,9 +282,8 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     t_lp = time.perf_counter()
     h.run()
     t_lp = time.perf_counter() - t_lp
-    # an interrupted LP's objective bounds nothing
     solved = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
-    lp_bound = float(h.getInfo().objective_function_value) if solved else 0.0
+    lp_bound = float(h.getInfo().objective_function_value) if solved else _dual_bound(h, lp, a)
     if deadline - time.perf_counter() < t_lp:
         # the MIP solves that LP again at its root, where HiGHS heeds neither its time limit nor the
         # interrupt (it ran 13 s past the deadline on turbine_blade): the LP's bound is the answer
@@ -316,6 +315,21 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     if optimal:
         bound = len(views)
     return ExactResult(views, bool(optimal), bound, lp_bound, red.stats)
+
+
+def _dual_bound(h, lp, a: sp.csr_matrix) -> float:
+    """A lower bound on the LP from whatever row duals an interrupted solve left (its objective
+    bounds nothing): by weak duality, for duals of the right signs (>= 0 on >= rows, <= 0 on <=
+    rows), sum_i y_i b_i + sum_j min over the column's box of (c_j - a_j' y) x_j."""
+    y = np.asarray(h.getSolution().row_dual, dtype=np.float64)
+    lower, upper = np.asarray(lp.row_lower_), np.asarray(lp.row_upper_)
+    if len(y) != len(lower):
+        return 0.0
+    y = np.where(np.isfinite(lower), np.maximum(y, 0.0), np.minimum(y, 0.0))
+    b = np.where(y > 0, lower, np.where(y < 0, upper, 0.0))
+    reduced = np.asarray(lp.col_cost_) - a.T @ y
+    lo, hi = np.asarray(lp.col_lower_), np.asarray(lp.col_upper_)
+    return max(0.0, float(y @ b + np.minimum(reduced * lo, reduced * hi).sum()))
 
 
 def _quiet_highs(highspy):
