@@ -36,6 +36,8 @@ from . import exact
 from .record import RCC_TOLERANCE
 
 FOUND, NONE, STOPPED = 1, 0, -1
+#: Steps of `_pair_overlaps` (a class seen by d views costs d^2) per second, measured at about 1e9.
+PAIR_STEPS_PER_S = 1e9
 
 # the clock is read with the GIL held, every 16 steps; numba warns that this section is not parallel
 warnings.filterwarnings("ignore", message="Code running in object mode", category=NumbaWarning)
@@ -184,6 +186,7 @@ def recover(problem: Problem, views, rcc: float, remove: int, deadline: float,
     classes = sp.csr_matrix((np.ones(len(p.cv_indices), dtype=bool), p.cv_indices, p.cv_indptr),
                             shape=(len(p.weights), len(p.views)))
     rank = np.argsort(p.merged)  # each class's place in the merged order
+    deg = np.diff(p.cv_indptr).astype(np.float64)
     thr = p.threshold(rcc)
     for drop in itertools.combinations(range(len(idx)), remove):
         if time.perf_counter() > deadline or stop[0]:
@@ -196,6 +199,8 @@ def recover(problem: Problem, views, rcc: float, remove: int, deadline: float,
         need = thr - int(p.weights[covered].sum())
         if need <= 0:  # the rest is a plan already (prune finds those)
             return sorted(int(p.views[v]) for v in rest)
+        if (deg[left] ** 2).sum() > PAIR_STEPS_PER_S * (deadline - time.perf_counter()):
+            return None  # its pairwise overlaps alone would outlast the deadline
         sub, w = classes[left], p.weights[left]
         _, overlap = _pair_overlaps(sub.indptr.astype(np.int64), sub.indices.astype(np.int64), w,
                                          len(p.views), stop)
