@@ -237,3 +237,22 @@ def test_views_that_close_the_surface_tie_whatever_the_residue():
         for v in order:
             state.add(v)
         assert greedy.nbv(state, 1.0)[0] == 4, order
+
+
+def test_more_candidates_than_uint16_holds():
+    # candidate lists are uint16 up to 65,535 views; past that int32, and views past 65,535 must not wrap
+    rng = np.random.default_rng(11)
+    m = vm.from_trimesh(trimesh.creation.icosphere(subdivisions=1))
+    n_views = 65_600
+    d = rng.normal(size=(n_views, 3))
+    seen = (m.face_centers @ (d / np.linalg.norm(d, axis=1, keepdims=True)).T).T > rng.uniform(0.3, 0.8, (n_views, 1))
+    inst = cov.Instance(m, sp.csr_matrix(seen))
+    assert inst.view_index_dtype == np.int32 and inst.edge_candidates[0].dtype == np.int32
+    state = inst.state()
+    probe = np.r_[0:20, n_views - 40:n_views]  # wrapped indices would land on the first views
+    for view in (n_views - 1, 3, n_views - 7):
+        state.add(view)
+        for v in probe:
+            union = state.covered | seen[v]
+            assert state.area + state.gain[v] == pytest.approx(cov.area(m, union), abs=1e-9)
+            assert state.length + state.delta_length[v] == pytest.approx(cov.boundary_length(m, union), abs=1e-9)
