@@ -87,7 +87,7 @@ def _reduce_partial(rows: sp.csr_matrix, weights: np.ndarray, rcc: float, k: int
     can make them heavy."""
     total = float(weights.sum())
     slack = total - _target(rcc, total)  # leaving more than this uncovered misses the target
-    views, covered = np.arange(rows.shape[1]), 0.0
+    views, covered, n_implied = np.arange(rows.shape[1]), 0.0, 0
     for _ in range(3):
         if deadline is not None and time.perf_counter() > deadline:
             stats["dominance"] = "stopped at the time limit"
@@ -96,6 +96,7 @@ def _reduce_partial(rows: sp.csr_matrix, weights: np.ndarray, rcc: float, k: int
         forced = weights > slack
         implied = _implied_by_forced(rows, forced, np.minimum(k, np.diff(rows.indptr)), deadline)
         covered += float(weights[implied].sum())
+        n_implied += int(implied.sum())
         rows, weights = rows[~implied], weights[~implied]
         if k == 1:
             keep_v = ~_dominated_views(rows.T.tocsr(), deadline)
@@ -106,7 +107,7 @@ def _reduce_partial(rows: sp.csr_matrix, weights: np.ndarray, rcc: float, k: int
             break
     forced = weights > slack
     stats.update(rows=rows.shape[0], kept_views=len(views), forced_rows=int(forced.sum()),
-                 rows_covered_with_forced=stats["distinct_rows"] - rows.shape[0])
+                 rows_covered_with_forced=n_implied)
     return Reduced(rows, weights, views, stats, forced, covered)
 
 
