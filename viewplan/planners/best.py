@@ -170,7 +170,7 @@ def recover(instance: Instance, problem: branch.Problem, views: list[int], rcc: 
         improved = False
         for remove in RECOVER_SIZES:
             found = branch.recover(problem, views, rcc, remove, deadline, stop)
-            if found and len(found) < len(views) and meets(coverage_of(instance, found), rcc):
+            if found and meets(coverage_of(instance, found), rcc):  # it has at most len(views) - 1
                 views, improved = found, True
                 break
     return views

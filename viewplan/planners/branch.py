@@ -123,13 +123,19 @@ def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop:
     inside = (counts == size[:, None]) & (idx[:, None] != idx[None, :])  # [a, b]: a ⊆ b
     smaller = (size[:, None] < size[None, :]) | ((size[:, None] == size[None, :]) & (idx[:, None] > idx[None, :]))
     keep = ~((inside & smaller).any(axis=1) | (size == 0))
-    own = np.diag(overlap).copy()
-    np.fill_diagonal(overlap, 0)
+    own = _own_weights(overlap)
     if keep.all():
         return rows, w, views, overlap, own
     # a kept view sees all or none of the classes merged here, so its own weight is unchanged
     rows, merged, _ = exact._merge_identical(rows[:, keep], w.astype(np.float64))
     return rows, np.rint(merged).astype(np.int64), views[keep], overlap[np.ix_(keep, keep)], own[keep]
+
+
+def _own_weights(overlap: np.ndarray) -> np.ndarray:
+    """Each view's own weight: the overlaps' diagonal, which is then zeroed in place."""
+    own = np.diag(overlap).copy()
+    np.fill_diagonal(overlap, 0)
+    return own
 
 
 @njit(cache=True, nogil=True)
@@ -159,12 +165,18 @@ def search(problem: Problem, k: int, rcc: float, deadline: float,
     """(FOUND, views) when k views reach the RCC, (NONE, []) when no k views do (proven), and
     (STOPPED, []) past ``deadline`` (``time.perf_counter()``) or once ``stop[0]`` is set."""
     p = problem
-    out = np.full(k, -1, dtype=np.int64)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
-    status = _search(k, p.threshold(rcc), int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr,
-                     p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, p.merged, _CTZ, float(deadline), stop,
-                     out)
+    status, out = _run(p, k, p.threshold(rcc), deadline, stop)
     return status, (sorted({int(p.views[v]) for v in out}) if status == FOUND else [])
+
+
+def _run(p: Problem, k: int, thr: int, deadline: float, stop: np.ndarray) -> tuple[int, np.ndarray]:
+    """`_search` over the arrays of ``p`` for k views reaching weight ``thr``: its status and, when
+    FOUND, the (k,) views (indices into ``p.views``)."""
+    out = np.full(k, -1, dtype=np.int64)
+    status = _search(k, thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr, p.cv_indices,
+                     p.weights, p.gain0, p.overlap, p.bits, p.merged, _CTZ, float(deadline), stop, out)
+    return status, out
 
 
 def recover(problem: Problem, views, rcc: float, remove: int, deadline: float,
@@ -202,14 +214,10 @@ def recover(problem: Problem, views, rcc: float, remove: int, deadline: float,
         if (deg[left] ** 2).sum() > PAIR_STEPS_PER_S * (deadline - time.perf_counter()):
             return None  # its pairwise overlaps alone would outlast the deadline
         sub, w = classes[left], p.weights[left]
-        _, overlap = _pair_overlaps(sub.indptr.astype(np.int64), sub.indices.astype(np.int64), w,
-                                         len(p.views), stop)
-        gain0 = np.diag(overlap).copy()
-        np.fill_diagonal(overlap, 0)
-        q = _problem(p.views, sub, w, gain0, overlap, np.argsort(rank[left], kind="stable"))
-        out = np.full(remove - 1, -1, dtype=np.int64)
-        status = _search(remove - 1, need, int(w.sum()), q.vc_indptr, q.vc_indices, q.cv_indptr, q.cv_indices,
-                         q.weights, q.gain0, q.overlap, q.bits, q.merged, _CTZ, float(deadline), stop, out)
+        _, overlap = _pair_overlaps(sub.indptr.astype(np.int64), sub.indices.astype(np.int64), w, len(p.views),
+                                    stop)
+        q = _problem(p.views, sub, w, _own_weights(overlap), overlap, np.argsort(rank[left], kind="stable"))
+        status, out = _run(q, remove - 1, need, deadline, stop)
         if status == FOUND:
             return sorted({int(p.views[v]) for v in rest + list(out)})
         if status == STOPPED:

@@ -116,26 +116,12 @@ def _target(rcc: float, total: float) -> float:
     return rcc * total * (1 - 1e-9)
 
 
-def _implied_by_forced(rows: sp.csr_matrix, forced: np.ndarray, need: np.ndarray, deadline: float | None,
-                       chunk: int = 256) -> np.ndarray:
+def _implied_by_forced(rows: sp.csr_matrix, forced: np.ndarray, need: np.ndarray, deadline: float | None) -> np.ndarray:
     """(R,) rows whose views include all of a forced row's (another one), needing no more of them:
     covered whenever that row is."""
     out = np.zeros(rows.shape[0], dtype=bool)
-    f_idx = np.flatnonzero(forced)
-    if len(f_idx) == 0:
-        return out
-    a = rows.astype(np.float32)
-    size = np.diff(rows.indptr)
-    at = a.T.tocsc()
-    for start in range(0, len(f_idx), chunk):
-        if deadline is not None and time.perf_counter() > deadline:
-            break
-        h = f_idx[start:start + chunk]
-        inter = (a[h] @ at).tocoo()  # (chunk, R) views each row shares with each forced row
-        hit = (inter.data >= size[h][inter.row] - 0.5) & (h[inter.row] != inter.col)
-        hit &= need[inter.col] <= need[h][inter.row]
-        # two forced rows with equal view sets cannot both be here (rows are distinct sets)
-        out[inter.col[hit]] = True
+    for small, big in _subset_pairs(rows, chunk=256, deadline=deadline, among=np.flatnonzero(forced)):
+        out[big[need[big] <= need[small]]] = True
     return out
 
 
@@ -159,20 +145,22 @@ def _neighbour_implied(instance: Instance, faces: np.ndarray, inverse: np.ndarra
     return strict_supersets(ef_indptr, ef_faces, pos, rows.indptr.astype(np.int64), rows.indices.astype(np.int64))
 
 
-def _subset_pairs(sets: sp.csr_matrix, chunk: int = 1024, deadline: float | None = None):
-    """Yield (i, j) index arrays with set i ⊆ set j, i != j (rows of a bool matrix); stops early
-    past ``deadline`` (the pairs found are still right, some are missed)."""
+def _subset_pairs(sets: sp.csr_matrix, chunk: int = 1024, deadline: float | None = None,
+                  among: np.ndarray | None = None):
+    """Yield (i, j) index arrays with set i ⊆ set j, i != j, i non-empty (rows of a bool matrix; i
+    from ``among``, all rows by default); stops early past ``deadline`` (the pairs found are still
+    right, some are missed)."""
     a = sets.astype(np.float32)
     size = np.diff(sets.indptr)
     at = a.T.tocsc()
-    for start in range(0, a.shape[0], chunk):
+    among = np.arange(a.shape[0]) if among is None else among
+    for start in range(0, len(among), chunk):
         if deadline is not None and time.perf_counter() > deadline:
             return
-        inter = (a[start:start + chunk] @ at).toarray()
-        i, j = np.nonzero(inter >= size[start:start + chunk, None] - 0.5)
-        i = i + start
-        keep = i != j
-        yield i[keep], j[keep]
+        i = among[start:start + chunk]
+        inter = (a[i] @ at).tocoo()  # elements each set i shares with each set j
+        hit = (inter.data >= size[i][inter.row] - 0.5) & (i[inter.row] != inter.col)
+        yield i[inter.row[hit]], inter.col[hit]
 
 
 def _dominated_rows(rows: sp.csr_matrix, deadline: float | None = None, chunk: int = 4096) -> np.ndarray:
