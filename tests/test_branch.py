@@ -136,3 +136,34 @@ def test_recover_finds_a_smaller_plan_exactly_when_some_swap_has_one(seed, rcc):
         assert (found is not None) == expected
         if found is not None:
             assert len(set(found)) == len(found) < len(plan) and meets(coverage_of(inst, found), rcc)
+
+
+def test_classes_are_taken_by_weight_per_view_not_listed_yet():
+    # class 0: view 0, weight 1; class 1: views 1 and 2, weight 10 (0.2 views per unit); class 2:
+    # view 1, weight 1, whose view is listed once class 1 is taken (0 new views): 1, 2, then 0
+    # (rarest first would take 0 and 2 before 1)
+    cv = np.array([0, 1, 3, 4]), np.array([0, 1, 2, 1])
+    vc = np.array([0, 1, 3, 4]), np.array([0, 1, 2, 1])
+    order = branch._ratio_order(vc[0], vc[1], cv[0], cv[1], np.array([1.0, 10.0, 1.0]), 3)
+    assert order.tolist() == [1, 2, 0]
+
+
+def test_a_search_stops_at_its_deadline_without_reading_a_clock():
+    import threading
+    import time
+
+    from .helpers import instance_from_quads
+
+    rng = np.random.default_rng(1)
+    inst = instance_from_quads(200, [sorted(set(rng.integers(0, 200, size=25).tolist())) for _ in range(100)])
+    problem = branch.prepare(inst)
+    assert branch.search(problem, 9, 0.9, float("inf")) == (branch.NONE, [])  # 10 views take ~20 s to decide
+    stop = np.zeros(1, dtype=np.int64)
+    backstop = threading.Timer(10.0, stop.fill, (1,))  # a search that missed its deadline still ends
+    backstop.start()
+    t = time.perf_counter()
+    status, _ = branch.search(problem, 10, 0.9, t + 0.3, stop)
+    backstop.cancel()
+    assert status == branch.STOPPED and time.perf_counter() - t < 2.0
+    stop[0] = 1  # and the caller's flag stops it at once
+    assert branch.search(problem, 10, 0.9, float("inf"), stop) == (branch.STOPPED, [])

@@ -45,7 +45,7 @@ def edge_view_masks(face_edges, ef_indptr, ef_faces, seen_indptr, seen_rows, ve_
 _OPEN, _COVERED, _NEW = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # beside the branch and bound's thread in `best`
 def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, state,
                 ef_indptr, ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows, masks, split,
                 gain, overlap, delta_length, edge_mark):

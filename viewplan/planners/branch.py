@@ -23,13 +23,14 @@ floats.
 
 from __future__ import annotations
 
+import heapq
+import threading
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from numba import NumbaWarning, njit, objmode
+from numba import njit
 
 from ..coverage import Instance
 from . import exact
@@ -39,8 +40,6 @@ FOUND, NONE, STOPPED = 1, 0, -1
 #: Steps of `_pair_overlaps` (a class seen by d views costs d^2) per second, measured at about 1e9.
 PAIR_STEPS_PER_S = 1e9
 
-# the clock is read with the GIL held, every 16 steps; numba warns that this section is not parallel
-warnings.filterwarnings("ignore", message="Code running in object mode", category=NumbaWarning)
 
 _DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
 _CTZ = np.zeros(64, dtype=np.int64)  # trailing-zero count of a one-bit word, by de Bruijn hashing
@@ -62,6 +61,7 @@ class Problem:
     overlap: np.ndarray  # (V', V') int64 w(a ∩ b), 0 on the diagonal
     bits: np.ndarray  # (V', ceil(R / 64)) uint64 classes each view sees
     merged: np.ndarray  # (R,) classes in their merged order, in which the search takes ties
+    by_ratio: np.ndarray  # (R,) classes in the order of :func:`_ratio_order`
 
     def threshold(self, rcc: float) -> int:
         """Integer weight a plan must reach. At RCC 1, every class (as the MILP's set cover: the
@@ -105,8 +105,46 @@ def _problem(views, rows: sp.csr_matrix, w, gain0, overlap, merged) -> Problem:
     one_bits = np.left_shift(np.uint64(1), (cols.indices & 63).astype(np.uint64))
     np.bitwise_or.at(bits, (view_of, cols.indices >> 6), one_bits)
     i64 = np.int64
-    return Problem(views, cols.indptr.astype(i64), cols.indices.astype(i64), rows.indptr.astype(i64),
-                   rows.indices.astype(i64), w, gain0, overlap, bits, merged.astype(i64))
+    vc_indptr, vc_indices = cols.indptr.astype(i64), cols.indices.astype(i64)
+    cv_indptr, cv_indices = rows.indptr.astype(i64), rows.indices.astype(i64)
+    return Problem(views, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged.astype(i64),
+                   _ratio_order(vc_indptr, vc_indices, cv_indptr, cv_indices, w.astype(np.float64), n_views))
+
+
+@njit(cache=True, nogil=True)
+def _ratio_order(vc_indptr, vc_indices, cv_indptr, cv_indices, w, n_views):
+    """(R,) classes in the order a greedy takes them to reach a weight with few views: next, the
+    class whose views not yet listed are fewest per unit of weight (lowest index among ties).
+
+    Below RCC 1 the search branches over the views of uncovered classes that outweigh the slack;
+    the fewer those views, the smaller the tree. Taking the rarest classes first ignores weight,
+    and on the shared meshes at RCC 0.99 lists 2-4x more views than this order at the root."""
+    n_rows = len(w)
+    fresh = np.diff(cv_indptr).astype(np.float64)  # views of each class not yet listed
+    listed = np.zeros(n_views, dtype=np.bool_)
+    done = np.zeros(n_rows, dtype=np.bool_)
+    heap = [(fresh[r] / w[r], r) for r in range(n_rows)]
+    heapq.heapify(heap)
+    out = np.empty(n_rows, dtype=np.int64)
+    n = 0
+    while heap:
+        key, r = heapq.heappop(heap)
+        if done[r] or key != fresh[r] / w[r]:  # taken, or an entry from before its count fell
+            continue
+        done[r] = True
+        out[n] = r
+        n += 1
+        for q in range(cv_indptr[r], cv_indptr[r + 1]):
+            u = cv_indices[q]
+            if listed[u]:
+                continue
+            listed[u] = True
+            for p in range(vc_indptr[u], vc_indptr[u + 1]):
+                s = vc_indices[p]
+                if not done[s]:
+                    fresh[s] -= 1.0
+                    heapq.heappush(heap, (fresh[s] / w[s], s))
+    return out
 
 
 def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop: np.ndarray):
@@ -172,10 +210,24 @@ def search(problem: Problem, k: int, rcc: float, deadline: float,
 
 def _run(p: Problem, k: int, thr: int, deadline: float, stop: np.ndarray) -> tuple[int, np.ndarray]:
     """`_search` over the arrays of ``p`` for k views reaching weight ``thr``: its status and, when
-    FOUND, the (k,) views (indices into ``p.views``)."""
+    FOUND, the (k,) views (indices into ``p.views``).
+
+    The search reads no clock: a timer sets a flag of its own at ``deadline``. Reading
+    ``time.perf_counter`` from compiled code needs the GIL, and beside the portfolio's heuristics
+    (which hold it in their own kernels) waiting for it made a search 1.7x slower."""
     out = np.full(k, -1, dtype=np.int64)
-    status = _search(k, thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr, p.cv_indices,
-                     p.weights, p.gain0, p.overlap, p.bits, p.merged, _CTZ, float(deadline), stop, out)
+    late = np.zeros(1, dtype=np.int64)
+    timer = None
+    if np.isfinite(deadline):
+        timer = threading.Timer(max(0.0, deadline - time.perf_counter()), late.fill, (1,))
+        timer.daemon = True
+        timer.start()
+    try:
+        status = _search(k, thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr, p.cv_indices,
+                         p.weights, p.gain0, p.overlap, p.bits, p.merged, p.by_ratio, _CTZ, stop, late, out)
+    finally:
+        if timer is not None:
+            timer.cancel()
     return status, out
 
 
@@ -277,13 +329,6 @@ def _set_bits(out, rows, n):
     """Set the bits of the first n entries of ``rows`` in ``out``."""
     for t in range(n):
         out[rows[t] >> 6] |= np.uint64(1) << np.uint64(rows[t] & 63)
-
-
-@njit(cache=True, nogil=True)
-def _late(deadline, stop):
-    with objmode(now="float64"):
-        now = time.perf_counter()
-    return now > deadline or stop[0] != 0
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -409,8 +454,8 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
 
 
 @njit(cache=True, nogil=True)
-def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged, ctz,
-            deadline, stop, out):
+def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged, by_ratio,
+            ctz, stop, late, out):
     n_views, n_rows, n_words = len(gain0), len(w), bits.shape[1]
     slack = total - thr
     excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
@@ -443,16 +488,17 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     uncovered = np.zeros(n_rows, dtype=np.int64)
     allowed = np.zeros(n_rows, dtype=np.int64)
     by_allowed = np.zeros(n_rows, dtype=np.int64)
+    by_weight = np.zeros(n_rows, dtype=np.int64)  # the uncovered classes in the order of by_ratio
+    alt = np.zeros(n_views, dtype=np.int64)
     hist = np.zeros(n_views + 1, dtype=np.int64)
     listed = np.zeros(n_views, dtype=np.bool_)
     taken = np.zeros(n_views, dtype=np.bool_)
     rarest = by_allowed[:0]
-    steps, d, expand = 0, 0, True
+    d, expand = 0, True
     while True:
         if expand:
             expand = False
-            steps += 1
-            if (steps & 15) == 0 and _late(deadline, stop):
+            if stop[0] != 0 or late[0] != 0:
                 return STOPPED
             m = k - d
             n_unc = 0
@@ -529,6 +575,30 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                         break
                 if acc <= slack:  # everything reachable fits the slack: k - 1 views would do
                     n = 0
+                elif slack > 0:  # the same rule over classes taken by weight per view: keep the fewer views
+                    n_w = 0
+                    for r in by_ratio:
+                        if cnt[r] == 0:
+                            by_weight[n_w] = r
+                            n_w += 1
+                    acc, n_alt = lost, 0
+                    listed[:] = False
+                    for t in range(n_w):
+                        r = by_weight[t]
+                        for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                            u = cv_indices[q]
+                            if excluded[u] == 0 and not listed[u]:
+                                listed[u] = True
+                                alt[n_alt] = u
+                                n_alt += 1
+                        if allowed[r] > 0:
+                            acc += w[r]
+                        if acc > slack or n_alt >= n:
+                            break
+                    if acc > slack and n_alt < n:
+                        order[d, :n_alt] = alt[:n_alt]
+                        n = n_alt
+                        rarest = by_weight[:n_w]
             sub = order[d, :n].copy()
             order[d, :n] = sub[np.argsort(-gain[sub], kind="mergesort")]
             n_cand[d] = n
@@ -553,8 +623,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                 excluded[c] = d + 1
                 continue
             if m == 3:  # the child has two views to go: price its pairs without updating the state
-                steps += 1
-                if (steps & 15) == 0 and _late(deadline, stop):
+                if stop[0] != 0 or late[0] != 0:
                     return STOPPED
                 excluded[c] = d + 1  # neither its own partner nor one of the later siblings'
                 if _pair(gain, ubits, c, thr - cov[d] - gain[c], slack, excluded, gain0, overlap, bits, w, rarest,
