@@ -149,3 +149,17 @@ def test_a_failing_branch_and_bound_leaves_the_other_components_plan(monkeypatch
     inst = random_instance(5, views=11)
     p = methods.plan(inst, "best", 1.0, time_limit=5)
     assert p.n_views == brute_force(inst, 1.0) and any("branch and bound failed (RuntimeError)" in t for t in p.trace)
+
+
+def test_a_search_stalled_far_below_the_plan_gives_way_to_the_exact_solver():
+    import time
+
+    import numpy as np
+
+    inst = random_instance(61, views=12)
+    opt = brute_force(inst, 1.0)
+    b = best._Best(time.perf_counter(), None)
+    b.offer(list(range(12)), "all views")  # FAR_GAP or more above every k the search tries
+    assert opt + best.FAR_GAP <= 12 and opt >= 4  # so a search at k >= 3 runs (k = 1, 2 never stall)
+    best.branch_and_bound(inst, 1.0, b, time.perf_counter() + 30, np.zeros(1, dtype=np.int64), stall=0.0)
+    assert len(b.views) == opt and b.found_by == "exact" and b.proven()

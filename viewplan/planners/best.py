@@ -11,7 +11,8 @@ Components, cheapest first, each seeing the deadline:
 
 Beside them, on the second core from the start, a branch and bound over view sets
 (:mod:`.branch`) proves k views too few for k = 1, 2, ... and stops at the first k that reaches
-the RCC (an optimal plan) or at the best plan's size (proven optimal). The bound is the larger of
+the RCC (an optimal plan) or at the best plan's size (proven optimal); when it stalls far below
+the best plan, that core runs the exact solver without a warm start instead. The bound is the larger of
 its k and the exact solver's (its MILP dual bound, or the LP bound when it cannot finish), and
 never less than 1. ``history`` records (seconds, best views, bound) at every improvement.
 """
@@ -40,6 +41,12 @@ BRANCH_MAX_PAIR_STEPS = 4e9
 #: or with more candidates than this (its two V x V overlap tables: 144 MB at 3,000).
 BRANCH_PAIR_STEPS_PER_S = 1e8
 BRANCH_MAX_VIEWS = 3000
+#: A search for k that runs this share of the time limit while the best plan has at least
+#: FAR_GAP views more than k (so that even two more proofs leave it over one view above the bound)
+#: hands its core to a second exact solver, one without the warm start: the search cannot prove
+#: bounds near such plans, and HiGHS's MIP times vary widely with its start.
+STALL_SHARE = 0.05
+FAR_GAP = 3
 
 
 class _Best:
@@ -176,14 +183,19 @@ def recover(instance: Instance, problem: branch.Problem, views: list[int], rcc: 
     return views
 
 
-def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: float, stop: np.ndarray) -> None:
+def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: float, stop: np.ndarray,
+                     stall: float = float("inf")) -> None:
     """Prove k views too few for k = best.bound, best.bound + 1, ... (each proof raises the bound)
     until k views reach the RCC (that plan is optimal) or k reaches the best plan (it is optimal);
-    stops at ``deadline`` or once ``stop[0]`` is set."""
+    stops at ``deadline`` or once ``stop[0]`` is set. A search for k that runs ``stall`` seconds
+    while the best plan is :data:`FAR_GAP` or more views above k gives way to the exact solver
+    without a warm start, in this thread, until ``deadline``."""
     problem = best.problem = branch.prepare(instance, stop)
     k = best.bound
     while problem is not None and not stop[0] and not (best.views and k >= len(best.views)):
-        status, views = branch.search(problem, k, rcc, deadline, stop)
+        far = bool(best.views) and len(best.views) - k >= FAR_GAP
+        status, views = branch.search(problem, k, rcc, min(deadline, time.perf_counter() + stall) if far else deadline,
+                                      stop)
         if status == branch.NONE:
             best.bound_at_least(k + 1)
             k = max(k + 1, best.bound)
@@ -191,7 +203,21 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
         if status == branch.FOUND and meets(coverage_of(instance, views), rcc):
             best.offer(views, "branch-and-bound")
             best.bound_at_least(k)
+        elif far and not stop[0] and time.perf_counter() < deadline and not best.proven():
+            _exact(instance, rcc, best, deadline, None)
         return
+
+
+def _exact(instance: Instance, rcc: float, best: _Best, deadline: float, warm_start: list[int] | None) -> None:
+    """The exact solver until ``deadline`` (or until ``best`` is proven), its plan and bound offered."""
+    result = exact.solve(instance, rcc, deadline - time.perf_counter(), warm_start=warm_start, deadline=deadline,
+                         stop=best.proven)
+    best.lp_bound, best.stats = result.lp_bound, result.stats
+    if result.views and meets(coverage_of(instance, result.views), rcc):
+        best.offer(result.views, "exact")
+    if best.views:
+        best.bound_at_least(min(result.lower_bound, len(best.views)))
+        best.exact_optimal |= result.optimal and len(best.views) <= len(result.views or best.views)
 
 
 def _pair_steps(instance: Instance) -> float:
@@ -212,7 +238,7 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
             and _pair_steps(instance) <= min(BRANCH_MAX_PAIR_STEPS, BRANCH_PAIR_STEPS_PER_S * time_limit)):
         def run_branch():
             try:
-                branch_and_bound(instance, rcc, best, deadline, stop)
+                branch_and_bound(instance, rcc, best, deadline, stop, STALL_SHARE * time_limit)
             except Exception as exc:  # a cancellation is re-raised in the caller's thread
                 failed.append(exc)
 
@@ -264,11 +290,5 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
         if name.startswith("+") and not best.views:
             continue
         best.offer(step(), best.found_by + name if name.startswith("+") else name)
-    remaining = deadline - time.perf_counter()
-    if remaining > 0.05 and best.views and not best.proven():
-        result = exact.solve(instance, rcc, remaining, warm_start=best.views, deadline=deadline, stop=best.proven)
-        best.lp_bound, best.stats = result.lp_bound, result.stats
-        if result.views and meets(coverage_of(instance, result.views), rcc):
-            best.offer(result.views, "exact")
-        best.bound_at_least(min(result.lower_bound, len(best.views)))
-        best.exact_optimal = result.optimal and len(best.views) <= len(result.views or best.views)
+    if deadline - time.perf_counter() > 0.05 and best.views and not best.proven():
+        _exact(instance, rcc, best, deadline, best.views)
