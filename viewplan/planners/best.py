@@ -58,6 +58,8 @@ class _Best:
         self.lock = threading.Lock()  # the branch and bound reports from its own thread
         self.exact_optimal, self.lp_bound, self.stats = False, None, {}
         self.problem = None  # the branch and bound's set-up, once its thread has made it
+        # set once the plan is proven optimal: the searches and local search that read it stop
+        self.stop = np.zeros(1, dtype=np.int64)
 
     # The bound never passes the best plan's size: at RCC 1 the branch and bound demands every face,
     # while a heuristic plan that the float test's slack let skip a sliver face is still a plan.
@@ -82,6 +84,8 @@ class _Best:
     def _record(self) -> None:
         if not self.views:  # a bound proven before any plan is recorded with the first plan
             return
+        if self.proven():
+            self.stop[0] = 1
         n = len(self.views)
         self.history.append([round(time.perf_counter() - self.t0, 4), n, self.bound])
         if self.progress is not None:
@@ -232,7 +236,7 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
     deadline = t0 + time_limit
     heuristic_deadline = t0 + HEURISTIC_SHARE * time_limit
     best = _Best(t0, progress)
-    stop, failed = np.zeros(1, dtype=np.int64), []
+    stop, failed = best.stop, []
     worker = None
     if (instance.n_views <= BRANCH_MAX_VIEWS
             and _pair_steps(instance) <= min(BRANCH_MAX_PAIR_STEPS, BRANCH_PAIR_STEPS_PER_S * time_limit)):
