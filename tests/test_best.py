@@ -151,15 +151,18 @@ def test_a_failing_branch_and_bound_leaves_the_other_components_plan(monkeypatch
     assert p.n_views == brute_force(inst, 1.0) and any("branch and bound failed (RuntimeError)" in t for t in p.trace)
 
 
-def test_a_search_stalled_far_below_the_plan_gives_way_to_the_exact_solver():
+def test_a_search_stalled_far_below_the_plan_asks_the_lp_and_gives_way_to_the_exact_solver():
     import time
 
     import numpy as np
 
-    inst = random_instance(61, views=12)
-    opt = brute_force(inst, 1.0)
-    b = best._Best(time.perf_counter(), None)
-    b.offer(list(range(12)), "all views")  # FAR_GAP or more above every k the search tries
-    assert opt + best.FAR_GAP <= 12 and opt >= 4  # so a search at k >= 3 runs (k = 1, 2 never stall)
-    best.branch_and_bound(inst, 1.0, b, time.perf_counter() + 30, np.zeros(1, dtype=np.int64), stall=0.0)
-    assert len(b.views) == opt and b.found_by == "exact" and b.proven()
+    # (seed, views, RCC): the LP proves more than the stalled search at k = 3 tries (5 against 3),
+    # then it does not (3: the search goes on and finds the optimum itself)
+    for (seed, views, rcc), by in (((61, 12, 1.0), "exact"), ((74, 14, 0.97), "branch-and-bound")):
+        inst = random_instance(seed, views=views)
+        opt = brute_force(inst, rcc)
+        b = best._Best(time.perf_counter(), None)
+        b.offer(list(range(views)), "all views")  # FAR_GAP or more above every k the search tries
+        assert opt + best.FAR_GAP <= views and opt >= 4  # so a search at k >= 3 runs (k = 1, 2 never stall)
+        best.branch_and_bound(inst, rcc, b, time.perf_counter() + 30, np.zeros(1, dtype=np.int64), stall=0.0)
+        assert len(b.views) == opt and b.found_by == by and b.proven()

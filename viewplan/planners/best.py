@@ -12,7 +12,8 @@ Components, cheapest first, each seeing the deadline:
 Beside them, on the second core from the start, a branch and bound over view sets
 (:mod:`.branch`) proves k views too few for k = 1, 2, ... and stops at the first k that reaches
 the RCC (an optimal plan) or at the best plan's size (proven optimal); when it stalls far below
-the best plan, that core runs the exact solver without a warm start instead. The bound is the larger of
+the best plan and the LP proves more, that core runs the exact solver without a warm start
+instead. The bound is the larger of
 its k and the exact solver's (its MILP dual bound, or the LP bound when it cannot finish), and
 never less than 1. ``history`` records (seconds, best views, bound) at every improvement.
 """
@@ -43,8 +44,9 @@ BRANCH_PAIR_STEPS_PER_S = 1e8
 BRANCH_MAX_VIEWS = 3000
 #: A search for k that runs this share of the time limit while the best plan has at least
 #: FAR_GAP views more than k (so that even two more proofs leave it over one view above the bound)
-#: hands its core to a second exact solver, one without the warm start: the search cannot prove
-#: bounds near such plans, and HiGHS's MIP times vary widely with its start.
+#: asks the LP relaxation (given as long, at least 1 s): when the LP proves more than the search is trying to,
+#: the search hands its core to a second exact solver, one without the warm start (HiGHS's MIP
+#: times vary widely with its start); otherwise it searches on.
 STALL_SHARE = 0.05
 FAR_GAP = 3
 
@@ -192,23 +194,34 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
     """Prove k views too few for k = best.bound, best.bound + 1, ... (each proof raises the bound)
     until k views reach the RCC (that plan is optimal) or k reaches the best plan (it is optimal);
     stops at ``deadline`` or once ``stop[0]`` is set. A search for k that runs ``stall`` seconds
-    while the best plan is :data:`FAR_GAP` or more views above k gives way to the exact solver
-    without a warm start, in this thread, until ``deadline``."""
+    while the best plan is :data:`FAR_GAP` or more views above k asks the LP (for as long, at least
+    1 s): a bound above k gives this thread to the exact solver without a warm start until
+    ``deadline``; otherwise the search goes on, to ``deadline``."""
     problem = best.problem = branch.prepare(instance, stop)
-    k = best.bound
+    k, patient = best.bound, False
     while problem is not None and not stop[0] and not (best.views and k >= len(best.views)):
-        far = bool(best.views) and len(best.views) - k >= FAR_GAP
-        status, views = branch.search(problem, k, rcc, min(deadline, time.perf_counter() + stall) if far else deadline,
-                                      stop)
+        far = not patient and bool(best.views) and len(best.views) - k >= FAR_GAP
+        limit = min(deadline, time.perf_counter() + stall) if far else deadline
+        status, views = branch.search(problem, k, rcc, limit, stop)
         if status == branch.NONE:
             best.bound_at_least(k + 1)
             k = max(k + 1, best.bound)
             continue
+        if status == branch.STOPPED and limit < deadline and not stop[0]:
+            if len(best.views) - k >= FAR_GAP:  # still far: the heuristics have not come closer meanwhile
+                lp_time = max(stall, 1.0)
+                lp = exact.solve(instance, rcc, lp_time, deadline=min(deadline, time.perf_counter() + lp_time),
+                                 stop=best.proven, lp_only=True)
+                best.bound_at_least(lp.lower_bound)
+                if lp.lower_bound > k:
+                    if not best.proven():
+                        _exact(instance, rcc, best, deadline, None)
+                    return
+            patient = True  # search on, to the deadline
+            continue
         if status == branch.FOUND and meets(coverage_of(instance, views), rcc):
             best.offer(views, "branch-and-bound")
             best.bound_at_least(k)
-        elif far and not stop[0] and time.perf_counter() < deadline and not best.proven():
-            _exact(instance, rcc, best, deadline, None)
         return
 
 

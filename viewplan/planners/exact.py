@@ -210,13 +210,14 @@ class ExactResult:
 
 def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: list[int] | None = None,
           threads: int | None = None, deadline: float | None = None, k: int = 1,
-          stop: Callable[[], bool] | None = None) -> ExactResult:
+          stop: Callable[[], bool] | None = None, lp_only: bool = False) -> ExactResult:
     """Minimum views reaching the RCC; the best plan found, its proven lower bound, the LP bound.
 
     The reductions and the solver together keep ``time_limit`` (or ``deadline``, a
     ``time.perf_counter()`` value, when given). ``k``: views each face needs (capped at the views
     that see it, :func:`viewplan.coverage.requirement`). ``stop``: the solver is interrupted as soon
-    as it returns true (another search proved the optimum)."""
+    as it returns true (another search proved the optimum). ``lp_only``: return after the LP
+    relaxation, with its bound and no plan."""
     import highspy
 
     deadline = deadline if deadline is not None else time.perf_counter() + time_limit
@@ -273,7 +274,7 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     t_lp = time.perf_counter() - t_lp
     solved = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
     lp_bound = float(h.getInfo().objective_function_value) if solved else _dual_bound(h, lp, a)
-    if deadline - time.perf_counter() < t_lp:
+    if lp_only or deadline - time.perf_counter() < t_lp:
         # the MIP solves that LP again at its root, where HiGHS heeds neither its time limit nor the
         # interrupt (it ran 13 s past the deadline on turbine_blade): the LP's bound is the answer
         return ExactResult([], False, max(1, int(np.ceil(lp_bound - 1e-6))), lp_bound, red.stats)
