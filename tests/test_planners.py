@@ -157,3 +157,23 @@ def test_the_bound_from_an_lp_s_duals_is_its_optimum_when_solved(rows):
     h.run()
     assert h.getInfo().objective_function_value == pytest.approx(2.5)  # x = (1, 0.5, 0.5)
     assert exact._dual_bound(h, lp, a) == pytest.approx(2.5)
+
+
+def test_solvers_made_in_two_threads_leave_stdout_where_it_was():
+    # `best` can start an exact solver in each of its threads; each swaps stdout for stderr while
+    # HiGHS prints its banner, and interleaved swaps would leave stdout on stderr (--json lost)
+    import os
+    import threading
+
+    import highspy
+
+    from viewplan.planners import exact
+
+    before = os.fstat(1)
+    workers = [threading.Thread(target=lambda: [exact._quiet_highs(highspy) for _ in range(400)]) for _ in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    after = os.fstat(1)
+    assert (after.st_dev, after.st_ino) == (before.st_dev, before.st_ino)

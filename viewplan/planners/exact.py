@@ -14,6 +14,7 @@ bound is always reported beside the best plan.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -322,21 +323,26 @@ def _dual_bound(h, lp, a: sp.csr_matrix) -> float:
     return max(0.0, float(y @ b + np.minimum(reduced * lo, reduced * hi).sum()))
 
 
+#: `best` may create solvers in two threads; the file-descriptor swap below must not interleave.
+_STDOUT_LOCK = threading.Lock()
+
+
 def _quiet_highs(highspy):
     """A silent solver; its licence banner goes to stderr so stdout stays clean for --json."""
     import os
     import sys
 
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        os.dup2(2, 1)
-        h = highspy.Highs()
-        h.silent()
-    finally:
+    with _STDOUT_LOCK:
         sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
+        saved = os.dup(1)
+        try:
+            os.dup2(2, 1)
+            h = highspy.Highs()
+            h.silent()
+        finally:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
     return h
 
 
