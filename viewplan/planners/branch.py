@@ -23,7 +23,6 @@ floats.
 
 from __future__ import annotations
 
-import heapq
 import threading
 import time
 from dataclasses import dataclass
@@ -118,33 +117,67 @@ def _ratio_order(vc_indptr, vc_indices, cv_indptr, cv_indices, w, n_views):
 
     Below RCC 1 the search branches over the views of uncovered classes that outweigh the slack;
     the fewer those views, the smaller the tree. Taking the rarest classes first ignores weight,
-    and on the shared meshes at RCC 0.99 lists 2-4x more views than this order at the root."""
+    and on the shared meshes at RCC 0.99 lists 2-4x more views than this order at the root.
+    An indexed heap: a class's key only falls (as its views get listed), so it only moves up."""
     n_rows = len(w)
     fresh = np.diff(cv_indptr).astype(np.float64)  # views of each class not yet listed
+    key = fresh / w
+    heap = np.arange(n_rows)
+    pos = np.arange(n_rows)
+    for i in range(n_rows // 2 - 1, -1, -1):
+        _sift_down(heap, pos, key, i, n_rows)
     listed = np.zeros(n_views, dtype=np.bool_)
-    done = np.zeros(n_rows, dtype=np.bool_)
-    heap = [(fresh[r] / w[r], r) for r in range(n_rows)]
-    heapq.heapify(heap)
     out = np.empty(n_rows, dtype=np.int64)
-    n = 0
-    while heap:
-        key, r = heapq.heappop(heap)
-        if done[r] or key != fresh[r] / w[r]:  # taken, or an entry from before its count fell
-            continue
-        done[r] = True
+    for n in range(n_rows):
+        r = heap[0]
         out[n] = r
-        n += 1
+        heap[0] = heap[n_rows - 1 - n]
+        pos[heap[0]] = 0
+        pos[r] = -1
+        _sift_down(heap, pos, key, 0, n_rows - 1 - n)
         for q in range(cv_indptr[r], cv_indptr[r + 1]):
             u = cv_indices[q]
             if listed[u]:
                 continue
             listed[u] = True
             for p in range(vc_indptr[u], vc_indptr[u + 1]):
-                s = vc_indices[p]
-                if not done[s]:
-                    fresh[s] -= 1.0
-                    heapq.heappush(heap, (fresh[s] / w[s], s))
+                c = vc_indices[p]
+                if pos[c] >= 0:
+                    fresh[c] -= 1.0
+                    key[c] = fresh[c] / w[c]
+                    _sift_up(heap, pos, key, pos[c])
     return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _before(key, a, b):
+    return key[a] < key[b] or (key[a] == key[b] and a < b)
+
+
+@njit(cache=True, nogil=True)
+def _sift_up(heap, pos, key, i):
+    while i > 0:
+        parent = (i - 1) >> 1
+        if not _before(key, heap[i], heap[parent]):
+            break
+        heap[i], heap[parent] = heap[parent], heap[i]
+        pos[heap[i]], pos[heap[parent]] = i, parent
+        i = parent
+
+
+@njit(cache=True, nogil=True)
+def _sift_down(heap, pos, key, i, size):
+    while True:
+        first, left = i, 2 * i + 1
+        if left < size and _before(key, heap[left], heap[first]):
+            first = left
+        if left + 1 < size and _before(key, heap[left + 1], heap[first]):
+            first = left + 1
+        if first == i:
+            break
+        heap[i], heap[first] = heap[first], heap[i]
+        pos[heap[i]], pos[heap[first]] = i, first
+        i = first
 
 
 def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop: np.ndarray):
