@@ -5,7 +5,7 @@ the time limit."""
 import pytest
 
 from viewplan import methods, planners
-from viewplan.planners import best, coverage_of
+from viewplan.planners import best, coverage_of, exact
 
 from .helpers import brute_force, instance_from_quads, random_instance
 
@@ -161,6 +161,7 @@ def test_a_search_stalled_far_below_the_plan_asks_the_lp_and_gives_way_to_the_ex
     for (seed, views, rcc), by in (((61, 12, 1.0), "exact"), ((74, 14, 0.97), "branch-and-bound")):
         inst = random_instance(seed, views=views)
         opt = brute_force(inst, rcc)
+        exact.solve(inst, rcc, 10, lp_only=True)  # imports and first calls outside the LP's 1 s
         b = best._Best(time.perf_counter(), None)
         b.offer(list(range(views)), "all views")  # FAR_GAP or more above every k the search tries
         assert opt + best.FAR_GAP <= views and opt >= 4  # so a search at k >= 3 runs (k = 1, 2 never stall)

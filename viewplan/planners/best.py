@@ -13,9 +13,9 @@ Beside them, on the second core from the start, a branch and bound over view set
 (:mod:`.branch`) proves k views too few for k = 1, 2, ... and stops at the first k that reaches
 the RCC (an optimal plan) or at the best plan's size (proven optimal); when it stalls far below
 the best plan and the LP proves more, that core runs the exact solver without a warm start
-instead. The bound is the larger of
-its k and the exact solver's (its MILP dual bound, or the LP bound when it cannot finish), and
-never less than 1. ``history`` records (seconds, best views, bound) at every improvement.
+instead. The bound is the larger of its k and the exact solver's (its MILP dual bound, or the LP
+bound when it cannot finish), and never less than 1. ``history`` records (seconds, best views,
+bound) at every improvement.
 """
 
 from __future__ import annotations
@@ -44,9 +44,9 @@ BRANCH_PAIR_STEPS_PER_S = 1e8
 BRANCH_MAX_VIEWS = 3000
 #: A search for k that runs this share of the time limit while the best plan has at least
 #: FAR_GAP views more than k (so that even two more proofs leave it over one view above the bound)
-#: asks the LP relaxation (given as long, at least 1 s): when the LP proves more than the search is trying to,
-#: the search hands its core to a second exact solver, one without the warm start (HiGHS's MIP
-#: times vary widely with its start); otherwise it searches on.
+#: asks the LP relaxation (given as long, at least 1 s). When the LP proves more than the search
+#: is trying to, the search hands its core to a second exact solver, one without the warm start
+#: (HiGHS's MIP times vary widely with its start); otherwise it searches on.
 STALL_SHARE = 0.05
 FAR_GAP = 3
 

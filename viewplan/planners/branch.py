@@ -39,7 +39,6 @@ FOUND, NONE, STOPPED = 1, 0, -1
 #: Steps of `_pair_overlaps` (a class seen by d views costs d^2) per second, measured at about 1e9.
 PAIR_STEPS_PER_S = 1e9
 
-
 _DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
 _CTZ = np.zeros(64, dtype=np.int64)  # trailing-zero count of a one-bit word, by de Bruijn hashing
 for _i in range(64):
