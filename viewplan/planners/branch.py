@@ -485,6 +485,29 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
     return found
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _branch_views(classes, n_classes, acc, slack, cap, allowed, excluded, w, cv_indptr, cv_indices, listed, out):
+    """The allowed views of ``classes[:n_classes]`` in order (classes with none are skipped), into
+    ``out``, until ``acc`` plus the classes' weight passes ``slack`` or ``cap`` views are listed:
+    (views listed, that weight). ``listed`` is (V,) scratch."""
+    listed[:] = False
+    n = 0
+    for t in range(n_classes):
+        r = classes[t]
+        if allowed[r] == 0:
+            continue
+        for q in range(cv_indptr[r], cv_indptr[r + 1]):
+            u = cv_indices[q]
+            if excluded[u] == 0 and not listed[u]:
+                listed[u] = True
+                out[n] = u
+                n += 1
+        acc += w[r]
+        if acc > slack or n >= cap:
+            break
+    return n, acc
+
+
 @njit(cache=True, nogil=True)
 def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged, by_ratio,
             ctz, stop, late, out):
@@ -590,21 +613,8 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                         break
             if lost <= slack:
                 # Q: the rarest classes until leaving all of them uncovered breaks the slack
-                acc = lost
-                listed[:] = False
-                for t in range(n_unc):
-                    r = by_allowed[t]
-                    if allowed[r] == 0:
-                        continue
-                    for q in range(cv_indptr[r], cv_indptr[r + 1]):
-                        u = cv_indices[q]
-                        if excluded[u] == 0 and not listed[u]:
-                            listed[u] = True
-                            order[d, n] = u
-                            n += 1
-                    acc += w[r]
-                    if acc > slack:
-                        break
+                n, acc = _branch_views(by_allowed, n_unc, lost, slack, n_views + 1, allowed, excluded, w, cv_indptr,
+                                       cv_indices, listed, order[d])
                 if acc <= slack:  # everything reachable fits the slack: k - 1 views would do
                     n = 0
                 elif slack > 0:  # the same rule over classes taken by weight per view: keep the fewer views
@@ -613,20 +623,8 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                         if cnt[r] == 0:
                             by_weight[n_w] = r
                             n_w += 1
-                    acc, n_alt = lost, 0
-                    listed[:] = False
-                    for t in range(n_w):
-                        r = by_weight[t]
-                        for q in range(cv_indptr[r], cv_indptr[r + 1]):
-                            u = cv_indices[q]
-                            if excluded[u] == 0 and not listed[u]:
-                                listed[u] = True
-                                alt[n_alt] = u
-                                n_alt += 1
-                        if allowed[r] > 0:
-                            acc += w[r]
-                        if acc > slack or n_alt >= n:
-                            break
+                    n_alt, acc = _branch_views(by_weight, n_w, lost, slack, n, allowed, excluded, w, cv_indptr,
+                                               cv_indices, listed, alt)
                     if acc > slack and n_alt < n:
                         order[d, :n_alt] = alt[:n_alt]
                         n = n_alt
