@@ -197,18 +197,20 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
     while the best plan is :data:`FAR_GAP` or more views above k asks the LP (for as long, at least
     1 s): a bound above k gives this thread to the exact solver without a warm start until
     ``deadline``; otherwise the search goes on, to ``deadline``."""
+    def far() -> bool:  # even two more proofs would leave the plan over one view above the bound
+        return bool(best.views) and len(best.views) - k >= FAR_GAP
+
     problem = best.problem = branch.prepare(instance, stop)
     k, patient = best.bound, False
     while problem is not None and not stop[0] and not (best.views and k >= len(best.views)):
-        far = not patient and bool(best.views) and len(best.views) - k >= FAR_GAP
-        limit = min(deadline, time.perf_counter() + stall) if far else deadline
+        limit = min(deadline, time.perf_counter() + stall) if not patient and far() else deadline
         status, views = branch.search(problem, k, rcc, limit, stop)
         if status == branch.NONE:
             best.bound_at_least(k + 1)
             k = max(k + 1, best.bound)
             continue
         if status == branch.STOPPED and limit < deadline and not stop[0]:
-            if len(best.views) - k >= FAR_GAP:  # still far: the heuristics have not come closer meanwhile
+            if far():  # the heuristics have not come closer meanwhile
                 lp_time = max(stall, 1.0)
                 lp = exact.solve(instance, rcc, lp_time, deadline=min(deadline, time.perf_counter() + lp_time),
                                  stop=best.proven, lp_only=True)
