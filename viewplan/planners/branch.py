@@ -119,7 +119,8 @@ def _ratio_order(vc_indptr, vc_indices, cv_indptr, cv_indices, w, n_views):
     and on the shared meshes at RCC 0.99 lists 2-4x more views than this order at the root.
     An indexed heap: a class's key only falls (as its views get listed), so it only moves up."""
     n_rows = len(w)
-    fresh = np.diff(cv_indptr).astype(np.float64)  # views of each class not yet listed
+    # views of each class not yet listed (a slice difference: np.diff costs numba ~3 s to compile)
+    fresh = (cv_indptr[1:] - cv_indptr[:-1]).astype(np.float64)
     key = fresh / w
     heap = np.arange(n_rows)
     pos = np.arange(n_rows)
@@ -525,7 +526,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             return FOUND
         return NONE
     if k == 2:
-        by_degree = merged[np.argsort(np.diff(cv_indptr)[merged], kind="mergesort")]
+        by_degree = merged[np.argsort((cv_indptr[1:] - cv_indptr[:-1])[merged], kind="mergesort")]
         if _pair(gain0, ubits, -1, thr, slack, excluded, gain0, overlap, bits, w, by_degree, cv_indptr, cv_indices,
                  ctz, scratch, pair):
             out[:] = pair
