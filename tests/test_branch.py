@@ -167,3 +167,28 @@ def test_a_search_stops_at_its_deadline_without_reading_a_clock():
     assert status == branch.STOPPED and time.perf_counter() - t < 2.0
     stop[0] = 1  # and the caller's flag stops it at once
     assert branch.search(problem, 10, 0.9, float("inf"), stop) == (branch.STOPPED, [])
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("rcc", [0.97, 0.9])
+def test_faces_of_unequal_areas_over_several_words(seed, rcc):
+    # a jittered sphere of 320 faces (five words of classes, areas 3x apart or more): the pair search prices
+    # views by each word's lightest and heaviest weight, which must bound them whatever the mix
+    import scipy.sparse as sp
+    import trimesh
+
+    from viewplan import coverage
+    from viewplan import mesh as vm
+
+    rng = np.random.default_rng(seed)
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    v = sphere.vertices + rng.normal(scale=0.06, size=sphere.vertices.shape)
+    m = vm.from_arrays(v, sphere.faces)
+    seen = rng.random((m.n_faces, 14)) < rng.uniform(0.25, 0.45, 14)  # classes all but distinct
+    seen[np.arange(m.n_faces), rng.integers(0, 14, m.n_faces)] = True  # every face seen
+    inst = coverage.Instance(m, sp.csr_matrix(seen.T))
+    areas = m.face_areas
+    assert areas.max() > 3 * areas.min() and branch.prepare(inst).bits.shape[1] >= 4
+    opt = brute_force(inst, rcc)
+    assert opt >= 3
+    assert_no_until(inst, rcc, opt)

@@ -14,7 +14,8 @@ the small plans typical of such RCCs, a depth-first search over view sets does, 
 - **last two views by the same rule**: with two views to go, the first runs over the views of the
   rarest uncovered classes and its partner over those of the rarest classes it leaves (below RCC 1
   over all views, by bound), each priced by bit sets over the uncovered classes, without updating
-  the state.
+  the state. A word's set bits times its lightest and heaviest class weight bound what it holds
+  (one popcount each, classes sorted by weight); most pairs are decided by those bounds alone.
 
 Weights are integers (areas scaled so the total is 2^52, at least 1 each): the search is exact and
 a proof of "no" is not at the mercy of float summation order. Plans it finds are re-checked in
@@ -29,7 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from ..coverage import Instance
 from . import exact
@@ -39,10 +42,22 @@ FOUND, NONE, STOPPED = 1, 0, -1
 #: Steps of `_pair_overlaps` (a class seen by d views costs d^2) per second, measured at about 1e9.
 PAIR_STEPS_PER_S = 1e9
 
-_DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
-_CTZ = np.zeros(64, dtype=np.int64)  # trailing-zero count of a one-bit word, by de Bruijn hashing
-for _i in range(64):
-    _CTZ[((1 << _i) * 0x03F79D71B4CB0A89 & (2**64 - 1)) >> 58] = _i
+
+
+@intrinsic
+def _popcount(typingctx, word):
+    """Set bits of a uint64 (LLVM's ctpop: one instruction on CPUs that have it)."""
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+    return types.uint64(types.uint64), codegen
+
+
+@intrinsic
+def _trailing_zeros(typingctx, word):
+    """Index of the lowest set bit of a nonzero uint64 (LLVM's cttz)."""
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], ir.Constant(ir.IntType(1), 1))
+    return types.uint64(types.uint64), codegen
 
 
 @dataclass
@@ -58,6 +73,7 @@ class Problem:
     gain0: np.ndarray  # (V',) int64 weight each view sees
     overlap: np.ndarray  # (V', V') int64 w(a ∩ b), 0 on the diagonal
     bits: np.ndarray  # (V', ceil(R / 64)) uint64 classes each view sees
+    span: np.ndarray  # (2, ceil(R / 64)) int64 lightest and heaviest class weight in each word
     merged: np.ndarray  # (R,) classes in their merged order, in which the search takes ties
     by_ratio: np.ndarray  # (R,) classes in the order of :func:`_ratio_order`
 
@@ -103,9 +119,12 @@ def _problem(views, rows: sp.csr_matrix, w, gain0, overlap, merged) -> Problem:
     one_bits = np.left_shift(np.uint64(1), (cols.indices & 63).astype(np.uint64))
     np.bitwise_or.at(bits, (view_of, cols.indices >> 6), one_bits)
     i64 = np.int64
+    padded = np.concatenate([w, np.full(-n_rows % 64, w.min(initial=0))]).reshape(-1, 64)
+    span = np.stack([padded.min(axis=1), padded.max(axis=1)]).astype(i64)
     vc_indptr, vc_indices = cols.indptr.astype(i64), cols.indices.astype(i64)
     cv_indptr, cv_indices = rows.indptr.astype(i64), rows.indices.astype(i64)
-    return Problem(views, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged.astype(i64),
+    return Problem(views, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, span,
+                   merged.astype(i64),
                    _ratio_order(vc_indptr, vc_indices, cv_indptr, cv_indices, w.astype(np.float64), n_views))
 
 
@@ -257,7 +276,7 @@ def _run(p: Problem, k: int, thr: int, deadline: float, stop: np.ndarray) -> tup
         timer.start()
     try:
         status = _search(k, thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr, p.cv_indices,
-                         p.weights, p.gain0, p.overlap, p.bits, p.merged, p.by_ratio, _CTZ, stop, late, out)
+                         p.weights, p.gain0, p.overlap, p.bits, p.merged, p.by_ratio, p.span, stop, late, out)
     finally:
         if timer is not None:
             timer.cancel()
@@ -330,13 +349,12 @@ def _add(v, vc_indptr, vc_indices, cv_indptr, cv_indices, w, cnt, gain, sign):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _weight_of(word, base, w, ctz):
+def _weight_of(word, base, w):
     """Sum of w over the set bits of one word whose bit 0 is class ``base``."""
     x = 0
     while word:
-        low = word & (~word + np.uint64(1))
-        x += w[base + ctz[(low * _DEBRUIJN) >> np.uint64(58)]]
-        word ^= low
+        x += w[base + _trailing_zeros(word)]
+        word &= word - np.uint64(1)
     return x
 
 
@@ -365,13 +383,26 @@ def _set_bits(out, rows, n):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _missing_over(rest, bits_u, w, ctz, limit):
-    """Whether the classes of ``rest`` that u does not see weigh more than ``limit``."""
+def _missing_over(rest, bits_u, w, span, limit):
+    """Whether the classes of ``rest`` that u does not see weigh more than ``limit``: by each
+    word's set bits times its lightest and heaviest weight, class by class only when those
+    bounds leave it open (most checks fail, and fail on the lower bound)."""
+    lo, hi = 0, 0
+    for t in range(len(rest)):
+        word = rest[t] & ~bits_u[t]
+        if word:
+            n = np.int64(_popcount(word))
+            lo += n * span[0, t]
+            if lo > limit:
+                return True
+            hi += n * span[1, t]
+    if hi <= limit:
+        return False
     x = 0
     for t in range(len(rest)):
         word = rest[t] & ~bits_u[t]
         if word:
-            x += _weight_of(word, t * 64, w, ctz)
+            x += _weight_of(word, t * 64, w)
             if x > limit:
                 return True
     return False
@@ -382,7 +413,7 @@ def _scratch(n_views, n_words):
     """Work arrays of `_pair`."""
     u64, i64 = np.uint64, np.int64
     return (np.zeros(n_words, dtype=u64), np.zeros(n_words, dtype=u64), np.zeros(n_views, dtype=i64),
-            np.zeros(2 * n_views, dtype=i64), np.zeros(n_views, dtype=np.int8))
+            np.zeros(n_views, dtype=i64), np.zeros(2 * n_views, dtype=i64), np.zeros(n_views, dtype=np.int8))
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -411,7 +442,7 @@ def _rarest_views(ub, skip, slack, cap, excluded, classes, w, cv_indptr, cv_indi
 
 @njit(cache=True, nogil=True)
 def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, classes, cv_indptr, cv_indices,
-          ctz, s, pair):
+          span, s, pair):
     """Two more views after the chosen ones (and c0 when c0 >= 0) that add ``need``, leaving at
     most ``slack`` uncovered; ``gain`` and ``ubits`` are the gains and uncovered classes before c0.
     ``classes`` lists (at least) those uncovered classes, rarest first. Writes the two views into
@@ -421,17 +452,34 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
     (over all views by their bound when those are many, as at RCC < 1), priced exactly by bit sets
     after a bound."""
     n_views, n_words = bits.shape
-    ub, rest, bound, cand, mark = s
+    ub, rest, bound, bound_lo, cand, mark = s
     for t in range(n_words):
         ub[t] = ubits[t] & ~bits[c0, t] if c0 >= 0 else ubits[t]
     n_c = _rarest_views(ub, -1, slack, n_views, excluded, classes, w, cv_indptr, cv_indices, mark, cand)
     if n_c == -1:  # nothing more is needed
         pair[0], pair[1] = c0, c0
         return True
+    most = 0
     for u in range(n_views):  # bounds on each allowed view's gain after c0
-        bound[u] = 0
+        bound[u], bound_lo[u] = 0, 0
         if excluded[u] == 0:
             bound[u] = _after(u, c0, gain, gain0, overlap) if c0 >= 0 else gain[u]
+            bound_lo[u] = gain[u] if c0 < 0 else 0  # a lower bound on it (refined below)
+            most = max(most, bound[u])
+    if c0 >= 0:
+        for u in range(n_views):
+            # a view whose bound is below need - most is in no pair; for the others, what c0
+            # takes of u by the shared bits of each word times its lightest and heaviest weight
+            if excluded[u] == 0 and bound[u] >= need - most:
+                lo, hi = 0, 0
+                for t in range(n_words):
+                    word = bits[u, t] & bits[c0, t] & ubits[t]
+                    if word:
+                        n = np.int64(_popcount(word))
+                        lo += n * span[0, t]
+                        hi += n * span[1, t]
+                bound[u] = min(bound[u], gain[u] - lo)
+                bound_lo[u] = gain[u] - hi
     by_bound = np.argsort(-bound, kind="mergesort")
     top = 0  # by_bound[top:] holds every view not tried or excluded
     sub = cand[:n_c].copy()
@@ -448,12 +496,7 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
         if bound[c] + other < need:
             break  # c runs by its bound: no later one reaches the need either
         excluded[c] = tried
-        g = gain[c]  # c's gain after c0, exactly
-        if c0 >= 0:
-            for t in range(n_words):
-                word = bits[c, t] & bits[c0, t] & ubits[t]
-                if word:
-                    g -= _weight_of(word, t * 64, w, ctz)
+        g, g_lo = bound[c], bound_lo[c]  # bounds on c's gain after c0
         if g + other < need:
             continue
         for t in range(n_words):
@@ -473,8 +516,8 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
             if excluded[u] != 0:
                 continue
             # as `_after`, with u's gain after c0 bounded by bound[u] (the bound grows with it)
-            after = bound[u] - max(0, overlap[c, u] - min(gain0[c] - g, gain0[u] - bound[u]))
-            if after >= need - g and not _missing_over(rest, bits[u], w, ctz, slack):
+            after = bound[u] - max(0, overlap[c, u] - min(gain0[c] - g_lo, gain0[u] - bound[u]))
+            if after >= need - g and not _missing_over(rest, bits[u], w, span, slack):
                 pair[0], pair[1] = c, u
                 found = True
                 break
@@ -511,7 +554,7 @@ def _branch_views(classes, n_classes, acc, slack, cap, allowed, excluded, w, cv_
 
 @njit(cache=True, nogil=True)
 def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged, by_ratio,
-            ctz, stop, late, out):
+            span, stop, late, out):
     n_views, n_rows, n_words = len(gain0), len(w), bits.shape[1]
     slack = total - thr
     excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
@@ -528,7 +571,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     if k == 2:
         by_degree = merged[np.argsort((cv_indptr[1:] - cv_indptr[:-1])[merged], kind="mergesort")]
         if _pair(gain0, ubits, -1, thr, slack, excluded, gain0, overlap, bits, w, by_degree, cv_indptr, cv_indices,
-                 ctz, scratch, pair):
+                 span, scratch, pair):
             out[:] = pair
             return FOUND
         return NONE
@@ -658,7 +701,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                     return STOPPED
                 excluded[c] = d + 1  # neither its own partner nor one of the later siblings'
                 if _pair(gain, ubits, c, thr - cov[d] - gain[c], slack, excluded, gain0, overlap, bits, w, rarest,
-                         cv_indptr, cv_indices, ctz, scratch, pair):
+                         cv_indptr, cv_indices, span, scratch, pair):
                     chosen[d] = c
                     out[:d + 1] = chosen[:d + 1]
                     out[d + 1:] = pair
