@@ -7,7 +7,9 @@ Components, cheapest first, each seeing the deadline:
 3. multistart greedy (NBV(0) from every single-view start);
 4. local search on the best plan: drop redundant views, replace any two views by one, then
    re-cover after removing three or four (:func:`recover`);
-5. the exact solver (:mod:`.exact`), warm-started with the best plan, for the rest of the time.
+5. the exact solver (:mod:`.exact`), warm-started with the best plan, for the rest of the time;
+   below RCC 1, while the branch and bound's search is within :data:`FAR_GAP` views of the plan,
+   this thread first works on that search beside it (the two share its subtrees).
 
 Beside them, on the second core from the start, a branch and bound over view sets
 (:mod:`.branch`) proves k views too few for k = 1, 2, ... and stops at the first k that reaches
@@ -60,6 +62,7 @@ class _Best:
         self.lock = threading.Lock()  # the branch and bound reports from its own thread
         self.exact_optimal, self.lp_bound, self.stats = False, None, {}
         self.problem = None  # the branch and bound's set-up, once its thread has made it
+        self.search: branch.Search | None = None  # the branch and bound's search under way, if any
         # set once the plan is proven optimal: the searches and local search that read it stop
         self.stop = np.zeros(1, dtype=np.int64)
 
@@ -204,7 +207,7 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
     k, patient = best.bound, False
     while problem is not None and not stop[0] and not (best.views and k >= len(best.views)):
         limit = min(deadline, time.perf_counter() + stall) if not patient and far() else deadline
-        status, views = branch.search(problem, k, rcc, limit, stop)
+        status, views = branch.search(problem, k, rcc, limit, stop, on_start=lambda job: setattr(best, "search", job))
         if status == branch.NONE:
             best.bound_at_least(k + 1)
             k = max(k + 1, best.bound)
@@ -264,7 +267,7 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
         worker = threading.Thread(target=run_branch, name="viewplan-branch", daemon=True)
         worker.start()
     try:
-        _portfolio(instance, rcc, best, deadline, heuristic_deadline, beam_width, stop)
+        _portfolio(instance, rcc, best, deadline, heuristic_deadline, beam_width, stop, worker)
         if worker is not None and not best.proven():  # the search may still prove it in the time left
             worker.join(max(0.0, deadline - time.perf_counter()))
     finally:
@@ -291,8 +294,9 @@ def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_wid
 
 
 def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heuristic_deadline: float,
-               beam_width: int, stop: np.ndarray) -> None:
-    """The heuristics, local search and the exact solver in turn, each reporting to ``best``."""
+               beam_width: int, stop: np.ndarray, worker: threading.Thread | None) -> None:
+    """The heuristics, local search and the exact solver in turn, each reporting to ``best``
+    (below RCC 1 the branch and bound's search, ``worker``, first: :func:`_help`)."""
     for name in ("greedy", "alternating", "textbook-greedy"):
         p = heuristic(instance, name, rcc)
         if meets(p.coverage, rcc):
@@ -310,4 +314,27 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
             continue
         best.offer(step(), best.found_by + name if name.startswith("+") else name)
     if deadline - time.perf_counter() > 0.05 and best.views and not best.proven():
+        if rcc < 1.0 and worker is not None:
+            _help(instance, rcc, best, deadline, worker)
+        else:
+            _exact(instance, rcc, best, deadline, best.views)
+
+
+def _help(instance: Instance, rcc: float, best: _Best, deadline: float, worker: threading.Thread) -> None:
+    """Below RCC 1: work on the branch and bound's searches beside its thread while they are within
+    FAR_GAP views of the plan (there the MILP's LP bound is weak and the search decides); the
+    exact solver, warm-started, once they are not or the search's thread is done."""
+    joined = None
+    while not best.proven() and time.perf_counter() < deadline:
+        job = best.search
+        if job is not None and best.views and len(best.views) - job.k >= FAR_GAP:
+            break
+        if job is not None and job is not joined:
+            joined = job
+            job.work()
+        elif not worker.is_alive():
+            break
+        else:
+            time.sleep(0.01)  # the search for the next k is being set up
+    if deadline - time.perf_counter() > 0.05 and not best.proven():
         _exact(instance, rcc, best, deadline, best.views)

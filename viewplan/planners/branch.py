@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -250,37 +251,86 @@ def _pair_overlaps(indptr, indices, w, n_views, stop):
     return counts, weight
 
 
-def search(problem: Problem, k: int, rcc: float, deadline: float,
-           stop: np.ndarray | None = None) -> tuple[int, list[int]]:
+def search(problem: Problem, k: int, rcc: float, deadline: float, stop: np.ndarray | None = None,
+           on_start: Callable[[Search], None] | None = None) -> tuple[int, list[int]]:
     """(FOUND, views) when k views reach the RCC, (NONE, []) when no k views do (proven), and
-    (STOPPED, []) past ``deadline`` (``time.perf_counter()``) or once ``stop[0]`` is set."""
+    (STOPPED, []) past ``deadline`` (``time.perf_counter()``) or once ``stop[0]`` is set.
+    ``on_start`` gets the :class:`Search` before the caller's thread works on it, so that other
+    threads may :meth:`Search.work` on it too."""
     p = problem
-    stop = np.zeros(1, dtype=np.int64) if stop is None else stop
-    status, out = _run(p, k, p.threshold(rcc), deadline, stop)
+    job = Search(p, k, p.threshold(rcc), deadline, np.zeros(1, dtype=np.int64) if stop is None else stop)
+    if on_start is not None:
+        on_start(job)
+    job.work()
+    status, out = job.result()
     return status, (sorted({int(p.views[v]) for v in out}) if status == FOUND else [])
 
 
-def _run(p: Problem, k: int, thr: int, deadline: float, stop: np.ndarray) -> tuple[int, np.ndarray]:
-    """`_search` over the arrays of ``p`` for k views reaching weight ``thr``: its status and, when
-    FOUND, the (k,) views (indices into ``p.views``).
+class Search:
+    """A search for k views reaching weight ``thr`` that several threads can share.
 
-    The search reads no clock: a timer sets a flag of its own at ``deadline``. Reading
-    ``time.perf_counter`` from compiled code needs the GIL, and beside the portfolio's heuristics
-    (which hold it in their own kernels) waiting for it made a search 1.7x slower."""
-    out = np.full(k, -1, dtype=np.int64)
-    late = np.zeros(1, dtype=np.int64)
-    timer = None
-    if np.isfinite(deadline):
-        timer = threading.Timer(max(0.0, deadline - time.perf_counter()), late.fill, (1,))
-        timer.daemon = True
-        timer.start()
-    try:
-        status = _search(k, thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr, p.cv_indices,
-                         p.weights, p.gain0, p.overlap, p.bits, p.merged, p.by_ratio, p.span, stop, late, out)
-    finally:
-        if timer is not None:
-            timer.cancel()
-    return status, out
+    The nodes at depth ``min(2, k - 3)`` are the units of work: every worker walks the same tree
+    above them (cheap, and the same in each: a node's state is the same whether or not its
+    subtrees were searched) and searches a unit only when no other worker has claimed it. Two
+    workers may both claim one unit (they read and write the claim without a lock), which costs
+    time, never a subtree. With k < 4 there is one unit, the whole tree.
+
+    The search reads no clock: a timer sets ``halt`` at the deadline (a worker that finds a plan
+    sets it too). Reading ``time.perf_counter`` from compiled code needs the GIL, and beside the
+    portfolio's heuristics (which hold it in their own kernels) waiting for it made a search 1.7x
+    slower."""
+
+    def __init__(self, p: Problem, k: int, thr: int, deadline: float, stop: np.ndarray):
+        self.p, self.k, self.thr, self.stop = p, k, thr, stop
+        self.unit_depth = min(2, k - 3)
+        self.claims = np.zeros(len(p.views) ** max(self.unit_depth, 0), dtype=np.int8)
+        self.halt = np.zeros(1, dtype=np.int64)
+        self._cond = threading.Condition()
+        self._workers, self._active, self._closed, self._results = 0, 0, False, []
+        self._timer = None
+        if np.isfinite(deadline):
+            self._timer = threading.Timer(max(0.0, deadline - time.perf_counter()), self.halt.fill, (1,))
+            self._timer.daemon = True
+            self._timer.start()
+
+    def work(self) -> bool:
+        """Search the units no other worker has claimed; False (at once) when :meth:`result` was
+        called already, or when the tree is one unit and another worker has it."""
+        with self._cond:
+            if self._closed or (self._workers and self.unit_depth <= 0):
+                return False
+            self._workers += 1
+            self._active += 1
+            me = self._workers
+        try:
+            p, out = self.p, np.full(self.k, -1, dtype=np.int64)
+            status = _search(self.k, self.thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr,
+                             p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, p.merged, p.by_ratio, p.span,
+                             self.stop, self.halt, self.claims, me, self.unit_depth, out)
+            if status == FOUND:
+                self.halt[0] = 1  # the others may stop
+            with self._cond:
+                self._results.append((status, out))
+        finally:
+            with self._cond:
+                self._active -= 1
+                self._cond.notify_all()
+        return True
+
+    def result(self) -> tuple[int, np.ndarray]:
+        """Once the workers still searching are done (no new ones join): FOUND and the (k,) views
+        (indices into ``p.views``) when one found a plan, NONE when every unit was searched,
+        else STOPPED."""
+        with self._cond:
+            self._closed = True
+            while self._active:
+                self._cond.wait()
+        if self._timer is not None:
+            self._timer.cancel()
+        for status, out in self._results:
+            if status == FOUND:
+                return FOUND, out
+        return (NONE if self._results and all(s == NONE for s, _ in self._results) else STOPPED), np.zeros(0)
 
 
 def recover(problem: Problem, views, rcc: float, remove: int, deadline: float,
@@ -321,7 +371,9 @@ def recover(problem: Problem, views, rcc: float, remove: int, deadline: float,
         _, overlap = _pair_overlaps(sub.indptr.astype(np.int64), sub.indices.astype(np.int64), w, len(p.views),
                                     stop)
         q = _problem(p.views, sub, w, _own_weights(overlap), overlap, np.argsort(rank[left], kind="stable"))
-        status, out = _run(q, remove - 1, need, deadline, stop)
+        job = Search(q, remove - 1, need, deadline, stop)
+        job.work()
+        status, out = job.result()
         if status == FOUND:
             return sorted({int(p.views[v]) for v in rest + list(out)})
         if status == STOPPED:
@@ -385,21 +437,23 @@ def _set_bits(out, rows, n):
 @njit(cache=True, nogil=True, inline="always")
 def _missing_over(rest, bits_u, w, span, limit):
     """Whether the classes of ``rest`` that u does not see weigh more than ``limit``: by each
-    word's set bits times its lightest and heaviest weight, class by class only when those
-    bounds leave it open (most checks fail, and fail on the lower bound)."""
-    lo, hi = 0, 0
-    for t in range(len(rest)):
-        word = rest[t] & ~bits_u[t]
-        if word:
-            n = np.int64(_popcount(word))
-            lo += n * span[0, t]
-            if lo > limit:
-                return True
-            hi += n * span[1, t]
+    word's set bits times its lightest class weight (most checks fail, and fail on that, so it
+    is summed four words at a time without a branch), then its heaviest, then class by class
+    only when those bounds leave it open."""
+    n_words = len(rest)
+    lo = 0
+    for t0 in range(0, n_words, 4):
+        for t in range(t0, min(t0 + 4, n_words)):
+            lo += np.int64(_popcount(rest[t] & ~bits_u[t])) * span[0, t]
+        if lo > limit:
+            return True
+    hi = 0
+    for t in range(n_words):
+        hi += np.int64(_popcount(rest[t] & ~bits_u[t])) * span[1, t]
     if hi <= limit:
         return False
     x = 0
-    for t in range(len(rest)):
+    for t in range(n_words):
         word = rest[t] & ~bits_u[t]
         if word:
             x += _weight_of(word, t * 64, w)
@@ -554,7 +608,7 @@ def _branch_views(classes, n_classes, acc, slack, cap, allowed, excluded, w, cv_
 
 @njit(cache=True, nogil=True)
 def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged, by_ratio,
-            span, stop, late, out):
+            span, stop, late, claims, me, unit_depth, out):
     n_views, n_rows, n_words = len(gain0), len(w), bits.shape[1]
     slack = total - thr
     excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
@@ -593,7 +647,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     listed = np.zeros(n_views, dtype=np.bool_)
     taken = np.zeros(n_views, dtype=np.bool_)
     rarest = by_allowed[:0]
-    d, expand = 0, True
+    d, expand, unit = 0, True, 0
     while True:
         if expand:
             expand = False
@@ -707,6 +761,12 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                     out[d + 1:] = pair
                     return FOUND
                 continue
+            if d + 1 == unit_depth:  # a unit: another worker's, or now this one's
+                unit += 1
+                if claims[unit - 1] != 0 and claims[unit - 1] != me:
+                    excluded[c] = d + 1
+                    continue
+                claims[unit - 1] = me
             nxt = c
             break
         if nxt >= 0:
