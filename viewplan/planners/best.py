@@ -63,6 +63,7 @@ class _Best:
         self.exact_optimal, self.lp_bound, self.stats = False, None, {}
         self.problem = None  # the branch and bound's set-up, once its thread has made it
         self.search: branch.Search | None = None  # the branch and bound's search under way, if any
+        self._lp, self._lp_lock = None, threading.Lock()
         # set once the plan is proven optimal: the searches and local search that read it stop
         self.stop = np.zeros(1, dtype=np.int64)
 
@@ -74,6 +75,17 @@ class _Best:
                 self.views, self.found_by = list(views), name
                 self.bound = min(self.bound, len(views))
                 self._record()
+
+    def lp(self, instance: Instance, rcc: float, deadline: float, seconds: float) -> int:
+        """The LP relaxation's bound, given ``seconds`` (at least 1 s) once per run, as it does not
+        depend on the plan; either thread may ask, the second waits for the first's answer."""
+        with self._lp_lock:
+            if self._lp is None:
+                seconds = max(seconds, 1.0)
+                self._lp = exact.solve(instance, rcc, seconds, deadline=min(deadline, time.perf_counter() + seconds),
+                                       stop=self.proven, lp_only=True).lower_bound
+                self.bound_at_least(self._lp)
+            return self._lp
 
     def proven(self) -> bool:
         return bool(self.views) and len(self.views) <= self.bound
@@ -214,11 +226,7 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
             continue
         if status == branch.STOPPED and limit < deadline and not stop[0]:
             if far():  # the heuristics have not come closer meanwhile
-                lp_time = max(stall, 1.0)
-                lp = exact.solve(instance, rcc, lp_time, deadline=min(deadline, time.perf_counter() + lp_time),
-                                 stop=best.proven, lp_only=True)
-                best.bound_at_least(lp.lower_bound)
-                if lp.lower_bound > k:
+                if best.lp(instance, rcc, deadline, stall) > k:
                     if not best.proven():
                         _exact(instance, rcc, best, deadline, None)
                     return
@@ -315,21 +323,24 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
         best.offer(step(), best.found_by + name if name.startswith("+") else name)
     if deadline - time.perf_counter() > 0.05 and best.views and not best.proven():
         if rcc < 1.0 and worker is not None:
-            _help(instance, rcc, best, deadline, worker)
+            _help(instance, rcc, best, deadline, worker, STALL_SHARE * (deadline - best.t0))
         else:
             _exact(instance, rcc, best, deadline, best.views)
 
 
-def _help(instance: Instance, rcc: float, best: _Best, deadline: float, worker: threading.Thread) -> None:
+def _help(instance: Instance, rcc: float, best: _Best, deadline: float, worker: threading.Thread,
+          lp_seconds: float) -> None:
     """Below RCC 1: work on the branch and bound's searches beside its thread while they are within
-    FAR_GAP views of the plan (there the MILP's LP bound is weak and the search decides); the
-    exact solver, warm-started, once they are not or the search's thread is done."""
+    FAR_GAP views of the plan and the LP (given ``lp_seconds``) proves no more than they try to:
+    there the search decides. The exact solver, warm-started, once either fails or the search's
+    thread is done (walkman at RCC 0.99: its LP bound is the optimum, 14 views)."""
     joined = None
     while not best.proven() and time.perf_counter() < deadline:
         job = best.search
-        if job is not None and best.views and len(best.views) - job.k >= FAR_GAP:
-            break
         if job is not None and job is not joined:
+            if (best.views and len(best.views) - job.k >= FAR_GAP) or best.lp(instance, rcc, deadline,
+                                                                                 lp_seconds) > job.k:
+                break
             joined = job
             job.work()
         elif not worker.is_alive():
