@@ -169,11 +169,9 @@ def test_a_search_stops_at_its_deadline_without_reading_a_clock():
     assert branch.search(problem, 10, 0.9, float("inf"), stop) == (branch.STOPPED, [])
 
 
-@pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("rcc", [0.97, 0.9])
-def test_faces_of_unequal_areas_over_several_words(seed, rcc):
-    # a jittered sphere of 320 faces (five words of classes, areas 3x apart or more): the pair search prices
-    # views by each word's lightest and heaviest weight, which must bound them whatever the mix
+def jittered_instance(seed):
+    """A jittered sphere of 320 faces (areas 3x apart or more) seen by 14 views at random: classes all
+    but distinct, so five words of them."""
     import scipy.sparse as sp
     import trimesh
 
@@ -182,13 +180,87 @@ def test_faces_of_unequal_areas_over_several_words(seed, rcc):
 
     rng = np.random.default_rng(seed)
     sphere = trimesh.creation.icosphere(subdivisions=2)
-    v = sphere.vertices + rng.normal(scale=0.06, size=sphere.vertices.shape)
-    m = vm.from_arrays(v, sphere.faces)
-    seen = rng.random((m.n_faces, 14)) < rng.uniform(0.25, 0.45, 14)  # classes all but distinct
+    m = vm.from_arrays(sphere.vertices + rng.normal(scale=0.06, size=sphere.vertices.shape), sphere.faces)
+    seen = rng.random((m.n_faces, 14)) < rng.uniform(0.25, 0.45, 14)
     seen[np.arange(m.n_faces), rng.integers(0, 14, m.n_faces)] = True  # every face seen
-    inst = coverage.Instance(m, sp.csr_matrix(seen.T))
-    areas = m.face_areas
+    return coverage.Instance(m, sp.csr_matrix(seen.T))
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("rcc", [0.97, 0.9])
+def test_faces_of_unequal_areas_over_several_words(seed, rcc):
+    # the pair search prices views by each word's lightest and heaviest weight, which must bound
+    # them whatever the mix of areas in a word
+    inst = jittered_instance(seed)
+    areas = inst.mesh.face_areas
     assert areas.max() > 3 * areas.min() and branch.prepare(inst).bits.shape[1] >= 4
     opt = brute_force(inst, rcc)
     assert opt >= 3
     assert_no_until(inst, rcc, opt)
+
+
+def _halves(problem, k, thr):
+    """Two searches for k, each with every other unit claimed by a worker that does not exist."""
+    out = []
+    for skip in (0, 1):
+        job = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64))
+        job.claims[skip::2] = 99
+        job.work()
+        out.append((job.result(), job.claims))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("rcc", [0.99, 0.97])
+def test_two_workers_that_split_the_units_search_the_whole_tree(seed, rcc):
+    # a worker searches only the units no other worker claimed: two with complementary claims say
+    # no below the optimum and, between them, find a plan at it (both searching some units)
+    inst = jittered_instance(seed)
+    problem = branch.prepare(inst)
+    opt = brute_force(inst, rcc)
+    thr = problem.threshold(rcc)
+    split = False
+    for k in range(4, opt + 1):
+        halves = _halves(problem, k, thr)
+        split |= all((claims == 1).any() for _, claims in halves)
+        found = [out for (status, out), _ in halves if status == branch.FOUND]
+        if k < opt:
+            assert not found and all(status == branch.NONE for (status, _), _ in halves)
+            # the same units, numbered alike: the halves' searched units are the whole's
+            whole = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64))
+            whole.work()
+            assert whole.result()[0] == branch.NONE
+            searched = np.flatnonzero(halves[0][1] == 1).tolist() + np.flatnonzero(halves[1][1] == 1).tolist()
+            assert sorted(searched) == np.flatnonzero(whole.claims == 1).tolist()
+        else:
+            assert found and meets(coverage_of(inst, problem.views[found[0]].tolist()), rcc)
+    assert split
+
+
+def test_a_second_thread_takes_the_units_the_first_has_not_claimed():
+    import threading
+    import time
+
+    rng = np.random.default_rng(1)
+    inst = instance_from_quads(200, [sorted(set(rng.integers(0, 200, size=25).tolist())) for _ in range(100)])
+    problem = branch.prepare(inst)
+    job = branch.Search(problem, 10, problem.threshold(0.9), time.perf_counter() + 1.0, np.zeros(1, dtype=np.int64))
+    helper = threading.Thread(target=job.work)
+    helper.start()
+    job.work()
+    helper.join()
+    assert job.result()[0] == branch.STOPPED  # 10 views take ~20 s to decide
+    assert set(np.unique(job.claims).tolist()) == {0, 1, 2}
+    assert not job.work()  # no worker joins once the result is out
+
+
+def test_a_worker_stopped_leaves_the_search_undecided_though_another_said_no():
+    inst = jittered_instance(0)
+    problem = branch.prepare(inst)
+    stop = np.zeros(1, dtype=np.int64)
+    job = branch.Search(problem, 4, problem.threshold(0.97), float("inf"), stop)  # 5 views are needed
+    job.claims[1::2] = 2  # the second worker's
+    assert job.work()
+    stop[0] = 1
+    assert job.work()  # the second, stopped before it searched its units
+    assert job.result()[0] == branch.STOPPED

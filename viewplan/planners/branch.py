@@ -509,8 +509,7 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
     ub, rest, bound, bound_lo, cand, mark = s
     for t in range(n_words):
         ub[t] = ubits[t] & ~bits[c0, t] if c0 >= 0 else ubits[t]
-    n_c = _rarest_views(ub, -1, slack, n_views, excluded, classes, w, cv_indptr, cv_indices, mark, cand)
-    if n_c == -1:  # nothing more is needed
+    if need <= 0:  # nothing more is needed
         pair[0], pair[1] = c0, c0
         return True
     most = 0
@@ -534,19 +533,28 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
                         hi += n * span[1, t]
                 bound[u] = min(bound[u], gain[u] - lo)
                 bound_lo[u] = gain[u] - hi
-    by_bound = np.argsort(-bound, kind="mergesort")
-    top = 0  # by_bound[top:] holds every view not tried or excluded
+    # the views that may be in a pair, by bound; none when the two best bounds fall short
+    n_by = 0
+    for u in range(n_views):
+        if excluded[u] == 0 and bound[u] >= need - most:
+            cand[n_by] = u
+            n_by += 1
+    by_bound = cand[:n_by][np.argsort(-bound[cand[:n_by]], kind="mergesort")]
+    if n_by < 2 or bound[by_bound[0]] + bound[by_bound[1]] < need:
+        return False
+    n_c = _rarest_views(ub, -1, slack, n_views, excluded, classes, w, cv_indptr, cv_indices, mark, cand)
+    top = 0  # by_bound[top:] holds every view that may be in a pair, not tried or excluded
     sub = cand[:n_c].copy()
     tried = np.int64(n_views + 1)  # a c tried is nobody's partner later; cleared on return
     found = False
     partners = cand[n_c:]
     for c in sub[np.argsort(-bound[sub], kind="mergesort")]:
-        while top < n_views and excluded[by_bound[top]] != 0:
+        while top < n_by and excluded[by_bound[top]] != 0:
             top += 1
         p = top  # c's best possible partner: the first view after it not tried
-        while p < n_views and (excluded[by_bound[p]] != 0 or by_bound[p] == c):
+        while p < n_by and (excluded[by_bound[p]] != 0 or by_bound[p] == c):
             p += 1
-        other = bound[by_bound[p]] if p < n_views else 0
+        other = bound[by_bound[p]] if p < n_by else 0
         if bound[c] + other < need:
             break  # c runs by its bound: no later one reaches the need either
         excluded[c] = tried
@@ -563,7 +571,7 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
             pair[0], pair[1] = c, c
             found = True
             break
-        for j in range(n_views if n_p == -2 else n_p):
+        for j in range(n_by if n_p == -2 else n_p):
             u = by_bound[j] if n_p == -2 else partners[j]
             if n_p == -2 and bound[u] < need - g:
                 break  # by their bound, no later view adds enough
