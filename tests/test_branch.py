@@ -222,16 +222,16 @@ def test_two_workers_that_split_the_units_search_the_whole_tree(seed, rcc):
     split = False
     for k in range(4, opt + 1):
         halves = _halves(problem, k, thr)
-        split |= all((claims == 1).any() for _, claims in halves)
+        split |= all((claims == -1).any() for _, claims in halves)
         found = [out for (status, out), _ in halves if status == branch.FOUND]
         if k < opt:
             assert not found and all(status == branch.NONE for (status, _), _ in halves)
-            # the same units, numbered alike: the halves' searched units are the whole's
+            # the same units, numbered alike: the halves' searched units (marked -1) are the whole's
             whole = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64))
             whole.work()
             assert whole.result()[0] == branch.NONE
-            searched = np.flatnonzero(halves[0][1] == 1).tolist() + np.flatnonzero(halves[1][1] == 1).tolist()
-            assert sorted(searched) == np.flatnonzero(whole.claims == 1).tolist()
+            searched = np.flatnonzero(halves[0][1] == -1).tolist() + np.flatnonzero(halves[1][1] == -1).tolist()
+            assert sorted(searched) == np.flatnonzero(whole.claims == -1).tolist()
         else:
             assert found and meets(coverage_of(inst, problem.views[found[0]].tolist()), rcc)
     assert split
@@ -250,7 +250,7 @@ def test_a_second_thread_takes_the_units_the_first_has_not_claimed():
     job.work()
     helper.join()
     assert job.result()[0] == branch.STOPPED  # 10 views take ~20 s to decide
-    assert set(np.unique(job.claims).tolist()) == {0, 1, 2}
+    assert {1, 2} <= set(np.abs(job.claims).tolist())  # units of both, searched or under way
     assert not job.work()  # no worker joins once the result is out
 
 
@@ -264,3 +264,28 @@ def test_a_worker_stopped_leaves_the_search_undecided_though_another_said_no():
     stop[0] = 1
     assert job.work()  # the second, stopped before it searched its units
     assert job.result()[0] == branch.STOPPED
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_resumed_search_skips_the_units_a_stopped_one_searched_through(seed):
+    inst = jittered_instance(seed)
+    problem = branch.prepare(inst)
+    opt = brute_force(inst, 0.99)
+    thr = problem.threshold(0.99)
+    for k in range(5, opt + 1):
+        first = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64))
+        first.claims[1::2] = 99  # a worker that stopped before its units were done
+        first.work()
+        status, out = first.result()
+        if status == branch.FOUND:
+            assert k == opt
+            continue
+        then = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64), resume=first)
+        then.work()
+        status, out = then.result()
+        assert status == (branch.FOUND if k == opt else branch.NONE)
+        if k < opt:
+            whole = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64))
+            whole.work()
+            searched = np.flatnonzero(first.claims == -1).tolist() + np.flatnonzero(then.claims == -1).tolist()
+            assert sorted(searched) == np.flatnonzero(whole.claims == -1).tolist() and len(searched) > 2

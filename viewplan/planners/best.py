@@ -219,7 +219,8 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
     k, patient = best.bound, False
     while problem is not None and not stop[0] and not (best.views and k >= len(best.views)):
         limit = min(deadline, time.perf_counter() + stall) if not patient and far() else deadline
-        status, views = branch.search(problem, k, rcc, limit, stop, on_start=lambda job: setattr(best, "search", job))
+        status, views = branch.search(problem, k, rcc, limit, stop, on_start=lambda job: setattr(best, "search", job),
+                                      resume=best.search)  # after a stall, the units searched are not redone
         if status == branch.NONE:
             best.bound_at_least(k + 1)
             k = max(k + 1, best.bound)

@@ -252,13 +252,13 @@ def _pair_overlaps(indptr, indices, w, n_views, stop):
 
 
 def search(problem: Problem, k: int, rcc: float, deadline: float, stop: np.ndarray | None = None,
-           on_start: Callable[[Search], None] | None = None) -> tuple[int, list[int]]:
+           on_start: Callable[[Search], None] | None = None, resume: Search | None = None) -> tuple[int, list[int]]:
     """(FOUND, views) when k views reach the RCC, (NONE, []) when no k views do (proven), and
     (STOPPED, []) past ``deadline`` (``time.perf_counter()``) or once ``stop[0]`` is set.
     ``on_start`` gets the :class:`Search` before the caller's thread works on it, so that other
-    threads may :meth:`Search.work` on it too."""
+    threads may :meth:`Search.work` on it too; ``resume``: see :class:`Search`."""
     p = problem
-    job = Search(p, k, p.threshold(rcc), deadline, np.zeros(1, dtype=np.int64) if stop is None else stop)
+    job = Search(p, k, p.threshold(rcc), deadline, np.zeros(1, dtype=np.int64) if stop is None else stop, resume)
     if on_start is not None:
         on_start(job)
     job.work()
@@ -273,17 +273,22 @@ class Search:
     above them (cheap, and the same in each: a node's state is the same whether or not its
     subtrees were searched) and searches a unit only when no other worker has claimed it. Two
     workers may both claim one unit (they read and write the claim without a lock), which costs
-    time, never a subtree. With k < 4 there is one unit, the whole tree.
+    time, never a subtree. With k < 4 there is one unit, the whole tree. A search made with
+    ``resume``, a stopped search for the same k, skips the units that one searched through.
 
     The search reads no clock: a timer sets ``halt`` at the deadline (a worker that finds a plan
     sets it too). Reading ``time.perf_counter`` from compiled code needs the GIL, and beside the
     portfolio's heuristics (which hold it in their own kernels) waiting for it made a search 1.7x
     slower."""
 
-    def __init__(self, p: Problem, k: int, thr: int, deadline: float, stop: np.ndarray):
+    def __init__(self, p: Problem, k: int, thr: int, deadline: float, stop: np.ndarray,
+                 resume: Search | None = None):
         self.p, self.k, self.thr, self.stop = p, k, thr, stop
         self.unit_depth = min(2, k - 3)
+        # 0: free; a worker's number: claimed; minus it: searched through, by that worker
         self.claims = np.zeros(len(p.views) ** max(self.unit_depth, 0), dtype=np.int8)
+        if resume is not None and (resume.p, resume.k, resume.thr) == (p, k, thr):
+            self.claims[resume.claims < 0] = -127  # a stopped search's finished units are not searched again
         self.halt = np.zeros(1, dtype=np.int64)
         self._cond = threading.Condition()
         self._workers, self._active, self._closed, self._results = 0, 0, False, []
@@ -655,7 +660,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     listed = np.zeros(n_views, dtype=np.bool_)
     taken = np.zeros(n_views, dtype=np.bool_)
     rarest = by_allowed[:0]
-    d, expand, unit = 0, True, 0
+    d, expand, unit, current = 0, True, 0, -1
     while True:
         if expand:
             expand = False
@@ -775,6 +780,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                     excluded[c] = d + 1
                     continue
                 claims[unit - 1] = me
+                current = unit - 1
             nxt = c
             break
         if nxt >= 0:
@@ -787,6 +793,8 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                 c = order[d, j]
                 if excluded[c] == d + 1:
                     excluded[c] = 0
+            if d == unit_depth and d > 0:  # a unit searched through: -me marks it done
+                claims[current] = -me
             if d == 0:
                 return NONE
             d -= 1
