@@ -472,7 +472,7 @@ def _scratch(n_views, n_words):
     """Work arrays of `_pair`."""
     u64, i64 = np.uint64, np.int64
     return (np.zeros(n_words, dtype=u64), np.zeros(n_words, dtype=u64), np.zeros(n_views, dtype=i64),
-            np.zeros(n_views, dtype=i64), np.zeros(2 * n_views, dtype=i64), np.zeros(n_views, dtype=np.int8))
+            np.zeros(2 * n_views, dtype=i64), np.zeros(n_views, dtype=np.int8))
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -511,7 +511,7 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
     (over all views by their bound when those are many, as at RCC < 1), priced exactly by bit sets
     after a bound."""
     n_views, n_words = bits.shape
-    ub, rest, bound, bound_lo, cand, mark = s
+    ub, rest, bound, cand, mark = s
     for t in range(n_words):
         ub[t] = ubits[t] & ~bits[c0, t] if c0 >= 0 else ubits[t]
     if need <= 0:  # nothing more is needed
@@ -519,25 +519,21 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
         return True
     most = 0
     for u in range(n_views):  # bounds on each allowed view's gain after c0
-        bound[u], bound_lo[u] = 0, 0
+        bound[u] = 0
         if excluded[u] == 0:
             bound[u] = _after(u, c0, gain, gain0, overlap) if c0 >= 0 else gain[u]
-            bound_lo[u] = gain[u] if c0 < 0 else 0  # a lower bound on it (refined below)
             most = max(most, bound[u])
     if c0 >= 0:
+        for t in range(n_words):  # what c0 takes (rest is scratch until the first views)
+            rest[t] = bits[c0, t] & ubits[t]
         for u in range(n_views):
             # a view whose bound is below need - most is in no pair; for the others, what c0
-            # takes of u by the shared bits of each word times its lightest and heaviest weight
+            # takes of u by the shared bits of each word times its lightest weight
             if excluded[u] == 0 and bound[u] >= need - most:
-                lo, hi = 0, 0
+                lo = 0
                 for t in range(n_words):
-                    word = bits[u, t] & bits[c0, t] & ubits[t]
-                    if word:
-                        n = np.int64(_popcount(word))
-                        lo += n * span[0, t]
-                        hi += n * span[1, t]
+                    lo += np.int64(_popcount(bits[u, t] & rest[t])) * span[0, t]
                 bound[u] = min(bound[u], gain[u] - lo)
-                bound_lo[u] = gain[u] - hi
     # the views that may be in a pair, by bound; none when the two best bounds fall short
     n_by = 0
     for u in range(n_views):
@@ -563,10 +559,12 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
         if bound[c] + other < need:
             break  # c runs by its bound: no later one reaches the need either
         excluded[c] = tried
-        g, g_lo = bound[c], bound_lo[c]  # bounds on c's gain after c0
+        g, g_lo = bound[c], gain[c]  # bounds on c's gain after c0: upper, and lower (by the heaviest weights)
         if g + other < need:
             continue
         for t in range(n_words):
+            if c0 >= 0:
+                g_lo -= np.int64(_popcount(bits[c, t] & bits[c0, t] & ubits[t])) * span[1, t]
             rest[t] = ub[t] & ~bits[c, t]
         # at RCC 1 the partner sees the rarest class c leaves; below, the views of the rarest classes
         # that outweigh the slack are most of them (and costly to list), so all views are scanned
