@@ -12,7 +12,8 @@ from .coverage import Instance
 
 
 def run(args) -> int:
-    return {"visibility": bench_visibility, "nbv": bench_nbv, "rl": bench_rl, "batch": bench_batch}[args.what](args)
+    return {"visibility": bench_visibility, "nbv": bench_nbv, "rl": bench_rl, "batch": bench_batch,
+            "branch": bench_branch}[args.what](args)
 
 
 def bench_visibility(args) -> int:
@@ -119,6 +120,44 @@ def bench_rl(args) -> int:
     from .rl import bench as rl_bench
 
     return rl_bench.run(_instance(args), args.episodes)
+
+
+def bench_branch(args) -> int:
+    """Seconds the branch and bound's search takes to decide whether ``--k`` views reach the RCC,
+    on one thread (the reference) and on ``--threads`` sharing it, after a warm-up that compiles
+    the kernels; both must give the same answer."""
+    import threading
+
+    from .planners import branch
+
+    inst = _instance(args)
+    t = time.perf_counter()
+    problem = branch.prepare(inst)
+    prepare_s = time.perf_counter() - t
+    branch.search(problem, 2, args.rcc, float("inf"))
+
+    def timed(threads: int) -> tuple[float, int]:
+        helpers = []
+
+        def start(job: branch.Search) -> None:
+            for _ in range(threads - 1):
+                helpers.append(threading.Thread(target=job.work))
+                helpers[-1].start()
+
+        t = time.perf_counter()
+        status, _ = branch.search(problem, args.k, args.rcc, t + args.time_limit, on_start=start)
+        for helper in helpers:
+            helper.join()
+        return time.perf_counter() - t, status
+
+    names = {branch.FOUND: "found a plan", branch.NONE: "too few (proven)", branch.STOPPED: "undecided"}
+    print(f"{inst.mesh.name}: {len(problem.weights)} face classes, {len(problem.views)} of {inst.n_views} "
+          f"views after reductions (set-up {prepare_s:.1f} s); {args.k} views at RCC {args.rcc}")
+    one_s, one = timed(1)
+    print(f"1 thread:  {one_s:7.2f} s  {names[one]}")
+    many_s, many = timed(args.threads)
+    print(f"{args.threads} threads: {many_s:7.2f} s  {names[many]}  ({one_s / many_s:.2f}x)")
+    return 0 if one == many else 1
 
 
 def bench_batch(args) -> int:
