@@ -44,7 +44,6 @@ FOUND, NONE, STOPPED = 1, 0, -1
 PAIR_STEPS_PER_S = 1e9
 
 
-
 @intrinsic
 def _popcount(typingctx, word):
     """Set bits of a uint64 (LLVM's ctpop: one instruction on CPUs that have it)."""
@@ -287,7 +286,7 @@ class Search:
         self.unit_depth = min(2, k - 3)
         # 0: free; a worker's number: claimed; minus it: searched through, by that worker
         self.claims = np.zeros(len(p.views) ** max(self.unit_depth, 0), dtype=np.int8)
-        if resume is not None and (resume.p, resume.k, resume.thr) == (p, k, thr):
+        if resume is not None and resume.p is p and (resume.k, resume.thr) == (k, thr):
             self.claims[resume.claims < 0] = -127  # a stopped search's finished units are not searched again
         self.halt = np.zeros(1, dtype=np.int64)
         self._cond = threading.Condition()
@@ -300,10 +299,10 @@ class Search:
 
     def work(self) -> bool:
         """Search the units no other worker has claimed; False (at once) when :meth:`result` was
-        called already, or when the tree is one unit and another worker has it."""
+        called already, when the tree is one unit and another worker has it, or with 126 workers."""
         with self._cond:
-            if self._closed or (self._workers and self.unit_depth <= 0):
-                return False
+            if self._closed or (self._workers and self.unit_depth <= 0) or self._workers == 126:
+                return False  # (claims are int8, and -127 marks a resumed search's finished units)
             self._workers += 1
             self._active += 1
             me = self._workers
