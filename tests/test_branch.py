@@ -46,6 +46,14 @@ def test_the_plan_may_leave_the_rarest_faces_uncovered():
     assert status == branch.FOUND and meets(coverage_of(inst, views), 0.8)
 
 
+def test_one_view_that_is_enough_alone_is_a_plan_for_any_k():
+    # the only view left, which covers everything: the pair search must not demand a partner
+    problem = branch.prepare(instance_from_quads(3, [[0, 1, 2]]))
+    for k in (1, 2, 3):
+        for rcc in (1.0, 0.9):
+            assert branch.search(problem, k, rcc, float("inf")) == (branch.FOUND, [0])
+
+
 def test_of_two_equal_views_the_lower_index_is_kept():
     inst = instance_from_quads(3, [[0, 1], [2], [0, 1]])
     problem = branch.prepare(inst)

@@ -533,14 +533,15 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
                 for t in range(n_words):
                     lo += np.int64(_popcount(bits[u, t] & rest[t])) * span[0, t]
                 bound[u] = min(bound[u], gain[u] - lo)
-    # the views that may be in a pair, by bound; none when the two best bounds fall short
+    # the views that may be in a pair, by bound; none when the two best bounds fall short (one
+    # view may be enough alone: the only one left)
     n_by = 0
     for u in range(n_views):
         if excluded[u] == 0 and bound[u] >= need - most:
             cand[n_by] = u
             n_by += 1
     by_bound = cand[:n_by][np.argsort(-bound[cand[:n_by]], kind="mergesort")]
-    if n_by < 2 or bound[by_bound[0]] + bound[by_bound[1]] < need:
+    if n_by == 0 or bound[by_bound[0]] + (bound[by_bound[1]] if n_by > 1 else 0) < need:
         return False
     n_c = _rarest_views(ub, -1, slack, n_views, excluded, classes, w, cv_indptr, cv_indices, mark, cand)
     top = 0  # by_bound[top:] holds every view that may be in a pair, not tried or excluded
