@@ -212,13 +212,10 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
     while the best plan is :data:`FAR_GAP` or more views above k asks the LP (for as long, at least
     1 s): a bound above k gives this thread to the exact solver without a warm start until
     ``deadline``; otherwise the search goes on, to ``deadline``."""
-    def far() -> bool:  # even two more proofs would leave the plan over one view above the bound
-        return bool(best.views) and len(best.views) - k >= FAR_GAP
-
     problem = best.problem = branch.prepare(instance, stop)
     k, patient = best.bound, False
     while problem is not None and not stop[0] and not (best.views and k >= len(best.views)):
-        limit = min(deadline, time.perf_counter() + stall) if not patient and far() else deadline
+        limit = min(deadline, time.perf_counter() + stall) if not patient and _far(best, k) else deadline
         status, views = branch.search(problem, k, rcc, limit, stop, on_start=lambda job: setattr(best, "search", job),
                                       resume=best.search)  # after a stall, the units searched are not redone
         if status == branch.NONE:
@@ -226,7 +223,7 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
             k = max(k + 1, best.bound)
             continue
         if status == branch.STOPPED and limit < deadline and not stop[0]:
-            if far():  # the heuristics have not come closer meanwhile
+            if _far(best, k):  # the heuristics have not come closer meanwhile
                 if best.lp(instance, rcc, deadline, stall) > k:
                     if not best.proven():
                         _exact(instance, rcc, best, deadline, None)
@@ -237,6 +234,11 @@ def branch_and_bound(instance: Instance, rcc: float, best: _Best, deadline: floa
             best.offer(views, "branch-and-bound")
             best.bound_at_least(k)
         return
+
+
+def _far(best: _Best, k: int) -> bool:
+    """Whether even two more proofs after k would leave the plan over one view above the bound."""
+    return bool(best.views) and len(best.views) - k >= FAR_GAP
 
 
 def _exact(instance: Instance, rcc: float, best: _Best, deadline: float, warm_start: list[int] | None) -> None:
@@ -339,8 +341,7 @@ def _help(instance: Instance, rcc: float, best: _Best, deadline: float, worker: 
     while not best.proven() and time.perf_counter() < deadline:
         job = best.search
         if job is not None and job is not joined:
-            if (best.views and len(best.views) - job.k >= FAR_GAP) or best.lp(instance, rcc, deadline,
-                                                                                 lp_seconds) > job.k:
+            if _far(best, job.k) or best.lp(instance, rcc, deadline, lp_seconds) > job.k:
                 break
             joined = job
             job.work()

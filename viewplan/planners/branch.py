@@ -658,7 +658,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     listed = np.zeros(n_views, dtype=np.bool_)
     taken = np.zeros(n_views, dtype=np.bool_)
     rarest = by_allowed[:0]
-    d, expand, unit, current = 0, True, 0, -1
+    d, expand, unit = 0, True, 0
     while True:
         if expand:
             expand = False
@@ -778,7 +778,6 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                     excluded[c] = d + 1
                     continue
                 claims[unit - 1] = me
-                current = unit - 1
             nxt = c
             break
         if nxt >= 0:
@@ -791,8 +790,8 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                 c = order[d, j]
                 if excluded[c] == d + 1:
                     excluded[c] = 0
-            if d == unit_depth and d > 0:  # a unit searched through: -me marks it done
-                claims[current] = -me
+            if d == unit_depth and d > 0:  # the last unit claimed, searched through: -me marks it done
+                claims[unit - 1] = -me
             if d == 0:
                 return NONE
             d -= 1
