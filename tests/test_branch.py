@@ -207,6 +207,14 @@ def test_faces_of_unequal_areas_over_several_words(seed, rcc):
     assert_no_until(inst, rcc, opt)
 
 
+def _units_one_worker_searches(problem, k, thr):
+    """The units a lone worker searches through for k (the search must say no)."""
+    whole = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64))
+    whole.work()
+    assert whole.result()[0] == branch.NONE
+    return np.flatnonzero(whole.claims == -1).tolist()
+
+
 def _halves(problem, k, thr):
     """Two searches for k, each with every other unit claimed by a worker that does not exist."""
     out = []
@@ -235,11 +243,8 @@ def test_two_workers_that_split_the_units_search_the_whole_tree(seed, rcc):
         if k < opt:
             assert not found and all(status == branch.NONE for (status, _), _ in halves)
             # the same units, numbered alike: the halves' searched units (marked -1) are the whole's
-            whole = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64))
-            whole.work()
-            assert whole.result()[0] == branch.NONE
             searched = np.flatnonzero(halves[0][1] == -1).tolist() + np.flatnonzero(halves[1][1] == -1).tolist()
-            assert sorted(searched) == np.flatnonzero(whole.claims == -1).tolist()
+            assert sorted(searched) == _units_one_worker_searches(problem, k, thr)
         else:
             assert found and meets(coverage_of(inst, problem.views[found[0]].tolist()), rcc)
     assert split
@@ -293,7 +298,5 @@ def test_a_resumed_search_skips_the_units_a_stopped_one_searched_through(seed):
         status, out = then.result()
         assert status == (branch.FOUND if k == opt else branch.NONE)
         if k < opt:
-            whole = branch.Search(problem, k, thr, float("inf"), np.zeros(1, dtype=np.int64))
-            whole.work()
             searched = np.flatnonzero(first.claims == -1).tolist() + np.flatnonzero(then.claims == -1).tolist()
-            assert sorted(searched) == np.flatnonzero(whole.claims == -1).tolist() and len(searched) > 2
+            assert sorted(searched) == _units_one_worker_searches(problem, k, thr) and len(searched) > 2
