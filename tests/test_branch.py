@@ -257,12 +257,12 @@ def test_a_second_thread_takes_the_units_the_first_has_not_claimed():
     rng = np.random.default_rng(1)
     inst = instance_from_quads(200, [sorted(set(rng.integers(0, 200, size=25).tolist())) for _ in range(100)])
     problem = branch.prepare(inst)
-    job = branch.Search(problem, 10, problem.threshold(0.9), time.perf_counter() + 1.0, np.zeros(1, dtype=np.int64))
+    job = branch.Search(problem, 12, problem.threshold(0.95), time.perf_counter() + 1.0, np.zeros(1, dtype=np.int64))
     helper = threading.Thread(target=job.work)
     helper.start()
     job.work()
     helper.join()
-    assert job.result()[0] == branch.STOPPED  # 10 views take ~20 s to decide
+    assert job.result()[0] == branch.STOPPED  # 12 views take ~13 s to decide on one thread
     assert {1, 2} <= set(np.abs(job.claims).tolist())  # units of both, searched or under way
     assert not job.work()  # no worker joins once the result is out
 
@@ -300,3 +300,91 @@ def test_a_resumed_search_skips_the_units_a_stopped_one_searched_through(seed):
         if k < opt:
             searched = np.flatnonzero(first.claims == -1).tolist() + np.flatnonzero(then.claims == -1).tolist()
             assert sorted(searched) == _units_one_worker_searches(problem, k, thr) and len(searched) > 2
+
+
+def _random_node(seed):
+    """Classes x views (as the search's CSR pair), float weights summing to 1, the uncovered
+    classes, the excluded views and m, at random."""
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(seed)
+    n_rows, n_views = 40, 9
+    seen = rng.random((n_rows, n_views)) < 0.3
+    seen[np.arange(n_rows), rng.integers(0, n_views, n_rows)] = True  # every class seen
+    rows = sp.csr_matrix(seen)
+    cols = rows.T.tocsr()
+    i64 = np.int64
+    csr = (cols.indptr.astype(i64), cols.indices.astype(i64), rows.indptr.astype(i64), rows.indices.astype(i64))
+    wf = rng.random(n_rows) ** 3
+    wf /= wf.sum()
+    uncovered = np.flatnonzero(rng.random(n_rows) < 0.8).astype(i64)
+    excluded = (rng.random(n_views) < 0.2).astype(i64)
+    return seen, csr, wf, uncovered, excluded, int(rng.integers(2, 5))
+
+
+def _most_added(seen, wf, uncovered, excluded, m, chosen=()):
+    """Brute force: the most weight of ``uncovered`` that m allowed views (besides ``chosen``) add."""
+    import itertools
+
+    allowed = [v for v in range(seen.shape[1]) if excluded[v] == 0 and v not in chosen]
+    best = 0.0
+    for views in itertools.combinations(allowed, min(m, len(allowed))):
+        best = max(best, wf[uncovered][seen[uncovered][:, list(chosen) + list(views)].any(axis=1)].sum())
+    return best
+
+
+def _lp_added(seen, wf, uncovered, excluded, m):
+    """The LP relaxation of the same: y_r <= sum of x over r's allowed views, sum x <= m."""
+    import scipy.optimize as so
+
+    a = seen[uncovered][:, excluded == 0].astype(float)
+    n_u, n_a = a.shape
+    cost = np.concatenate([np.zeros(n_a), -wf[uncovered]])
+    rows = np.vstack([np.hstack([-a, np.eye(n_u)]), np.concatenate([np.ones(n_a), np.zeros(n_u)])])
+    res = so.linprog(cost, A_ub=rows, b_ub=np.concatenate([np.zeros(n_u), [m]]), bounds=(0, 1), method="highs")
+    return -res.fun
+
+
+def _bound(csr, wf, uncovered, excluded, m, steps, target, theta):
+    n_rows, n_views = len(wf), len(excluded)
+    price, best_price, best_theta = np.zeros(n_views), np.zeros(n_views), np.zeros(n_rows)
+    f, base = branch._lagrange(theta, uncovered, len(uncovered), wf, excluded, m, steps, target, *csr, price,
+                               best_price, best_theta, np.zeros(n_rows, dtype=np.int64), np.zeros(n_rows),
+                               np.zeros(m, dtype=np.int64), np.zeros(m))
+    return f, base, best_price, best_theta
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_lagrangian_bound_is_the_lp_bound_from_above(seed):
+    # weak duality: any prices bound what m views add from above, by no less than the LP relaxation
+    # (itself above brute force); aimed just below the LP's value, the steps bring it near
+    seen, csr, wf, uncovered, excluded, m = _random_node(seed)
+    most, lp = _most_added(seen, wf, uncovered, excluded, m), _lp_added(seen, wf, uncovered, excluded, m)
+    rng = np.random.default_rng(seed)
+    theta = rng.random(len(wf))
+    start, _, _, _ = _bound(csr, wf, uncovered, excluded, m, 1, 0.0, theta.copy())
+    p = np.zeros(len(wf))
+    p[uncovered] = wf[uncovered] * theta[uncovered]
+    prices = (p @ seen)[excluded == 0]
+    assert start == pytest.approx((wf[uncovered] - p[uncovered]).sum() + np.sort(prices)[::-1][:m].sum(), abs=1e-12)
+    assert start >= lp - 1e-7 and lp >= most - 1e-7  # (HiGHS's tolerance)
+    f, base, price, theta = _bound(csr, wf, uncovered, excluded, m, 3000, lp - 0.0002, np.ones(len(wf)))
+    assert lp - 1e-7 <= f <= lp + 0.005
+    # the best prices returned are the bound's: f = base + the m highest allowed view prices
+    allowed = np.flatnonzero(excluded == 0)
+    assert f == pytest.approx(base + np.sort(price[allowed])[::-1][:m].sum(), abs=1e-12)
+    assert base == pytest.approx((wf[uncovered] * (1 - theta[uncovered])).sum(), abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_a_childs_bound_by_its_parents_prices_is_above_what_its_views_add(seed):
+    seen, csr, wf, uncovered, excluded, m = _random_node(seed)
+    m = max(m, 3)
+    f, base, price, theta = _bound(csr, wf, uncovered, excluded, m, 50, 0.0, np.ones(len(wf)))
+    cnt = np.ones(len(wf), dtype=np.int32)
+    cnt[uncovered] = 0
+    for c in np.flatnonzero(excluded == 0):
+        b = branch._child_bound(c, m, base, price, theta, wf, cnt, excluded, *csr, np.zeros(len(excluded)),
+                                np.zeros(m, dtype=np.int64), np.zeros(m))
+        assert b >= _most_added(seen, wf, uncovered, excluded, m - 1, chosen=(c,)) - 1e-12
+        assert b <= f + 1e-12  # never above the node's own

@@ -40,6 +40,16 @@ from . import exact
 from .record import RCC_TOLERANCE
 
 FOUND, NONE, STOPPED = 1, 0, -1
+#: Subgradient steps of the Lagrangian bound (:func:`_lagrange`) at a node with m views to go,
+#: by m (none at m < 3, where pairs are priced exactly, or past the end)...
+LAG_STEPS = np.array([0, 0, 0, 5, 40, 40, 40, 40, 40], dtype=np.int64)
+#: ... and after each child searched, with that child excluded (from the last iterate: restarting
+#: from the best one made the search 3x slower on turbine_rotor, 6 views at RCC 0.99).
+LAG_RESTEPS = 3
+#: Polyak's steps aim this share of the total below the need; the direction keeps LAG_BETA of the
+#: last one (2-4x fewer steps than plain subgradients); a bound prunes only when below the need by
+#: LAG_EPS of the total (float sums of at most a few 10^5 terms err by far less).
+LAG_AIM, LAG_BETA, LAG_EPS = 0.002, 0.3, 1e-9
 #: Steps of `_pair_overlaps` (a class seen by d views costs d^2) per second, measured at about 1e9.
 PAIR_STEPS_PER_S = 1e9
 
@@ -310,7 +320,7 @@ class Search:
             p, out = self.p, np.full(self.k, -1, dtype=np.int64)
             status = _search(self.k, self.thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr,
                              p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, p.merged, p.by_ratio, p.span,
-                             self.stop, self.halt, self.claims, me, self.unit_depth, out)
+                             self.stop, self.halt, self.claims, me, self.unit_depth, LAG_STEPS, LAG_RESTEPS, out)
             if status == FOUND:
                 self.halt[0] = 1  # the others may stop
             with self._cond:
@@ -595,6 +605,107 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _top_views(price, excluded, m, top_v, top_p):
+    """The m allowed views of highest price into top_v (prices into top_p), in decreasing order;
+    -1 and 0 past the allowed views."""
+    top_v[:m] = -1
+    top_p[:m] = 0.0
+    for u in range(len(price)):
+        x = price[u]
+        if excluded[u] != 0 or x <= top_p[m - 1]:
+            continue
+        j = m - 1
+        while j > 0 and top_p[j - 1] < x:
+            top_p[j], top_v[j] = top_p[j - 1], top_v[j - 1]
+            j -= 1
+        top_p[j], top_v[j] = x, u
+
+
+@njit(cache=True, nogil=True)
+def _lagrange(theta, uncovered, n_unc, wf, excluded, m, iters, target, vc_indptr, vc_indices, cv_indptr,
+              cv_indices, price, best_price, best_theta, hits, direction, top_v, top_p):
+    """An upper bound on the weight that m allowed views add to the chosen ones (a share of the
+    total), by the LP relaxation's Lagrangian dual: for any class prices p_r = w_r theta_r with
+    theta in [0, 1], m views add at most sum_r (w_r - p_r) + the m highest view prices
+    sum_{r in v} p_r (over uncovered r). Projected subgradient steps on theta (Polyak's, towards
+    ``target``), from theta as given, which it leaves at the last iterate; stops once below target.
+    Returns (bound, its sum_r (w_r - p_r)) with the view prices of the best iterate in
+    ``best_price``."""
+    best, best_base = np.inf, 0.0
+    price[:] = 0.0
+    base = 0.0
+    for t in range(n_unc):
+        r = uncovered[t]
+        pr = wf[r] * theta[r]
+        base += wf[r] - pr
+        if pr > 0.0:
+            for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                price[cv_indices[q]] += pr
+    for it in range(iters):
+        _top_views(price, excluded, m, top_v, top_p)
+        f = base + top_p[:m].sum()
+        if f < best:
+            best, best_base = f, base
+            best_price[:] = price
+            for t in range(n_unc):
+                best_theta[uncovered[t]] = theta[uncovered[t]]
+        if best < target or it == iters - 1:
+            break
+        for j in range(m):  # the subgradient: w_r (views of the top m seeing r - 1)
+            v = top_v[j]
+            if v >= 0:
+                for q in range(vc_indptr[v], vc_indptr[v + 1]):
+                    hits[vc_indices[q]] += 1
+        norm = 0.0
+        for t in range(n_unc):
+            r = uncovered[t]
+            g = (1.0 - LAG_BETA) * (hits[r] - 1) + LAG_BETA * direction[r] if it > 0 else hits[r] - 1.0
+            direction[r] = g
+            if (g > 0 and theta[r] > 0.0) or (g < 0 and theta[r] < 1.0):
+                norm += wf[r] * g * g
+        step = (f - target) / norm if norm > 0.0 else 0.0
+        for t in range(n_unc):  # prices move only with the classes whose theta does
+            r = uncovered[t]
+            g = direction[r]
+            if g == 0:
+                continue
+            x = min(1.0, max(0.0, theta[r] - step * g))
+            if x != theta[r]:
+                delta = wf[r] * (x - theta[r])
+                theta[r] = x
+                base -= delta
+                for q in range(cv_indptr[r], cv_indptr[r + 1]):
+                    price[cv_indices[q]] += delta
+        for j in range(m):
+            v = top_v[j]
+            if v >= 0:
+                for q in range(vc_indptr[v], vc_indptr[v + 1]):
+                    hits[vc_indices[q]] = 0
+        if norm == 0.0:
+            break
+    return best, best_base
+
+
+@njit(cache=True, nogil=True)
+def _child_bound(c, m, base, node_price, theta, wf, cnt, excluded, vc_indptr, vc_indices, cv_indptr, cv_indices,
+                 price, top_v, top_p):
+    """`_lagrange`'s bound for the child that adds c to a node with m views to go, by the node's
+    prices: what c adds, the node's sum_r (w_r - p_r) less c's classes', and the m - 1 highest
+    view prices over the classes c leaves (c's own is then 0)."""
+    price[:] = node_price
+    b = base
+    for q in range(vc_indptr[c], vc_indptr[c + 1]):
+        r = vc_indices[q]
+        if cnt[r] == 0:
+            pr = wf[r] * theta[r]
+            b += pr
+            for j in range(cv_indptr[r], cv_indptr[r + 1]):
+                price[cv_indices[j]] -= pr
+    _top_views(price, excluded, m - 1, top_v, top_p)
+    return b + top_p[:m - 1].sum()
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _branch_views(classes, n_classes, acc, slack, cap, allowed, excluded, w, cv_indptr, cv_indices, listed, out):
     """The allowed views of ``classes[:n_classes]`` in order (classes with none are skipped), into
     ``out``, until ``acc`` plus the classes' weight passes ``slack`` or ``cap`` views are listed:
@@ -619,7 +730,7 @@ def _branch_views(classes, n_classes, acc, slack, cap, allowed, excluded, w, cv_
 
 @njit(cache=True, nogil=True)
 def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain0, overlap, bits, merged, by_ratio,
-            span, stop, late, claims, me, unit_depth, out):
+            span, stop, late, claims, me, unit_depth, lag_steps, lag_resteps, out):
     n_views, n_rows, n_words = len(gain0), len(w), bits.shape[1]
     slack = total - thr
     excluded = np.zeros(n_views, dtype=np.int64)  # depth + 1 of the node that excluded the view; 0: allowed
@@ -658,7 +769,22 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     listed = np.zeros(n_views, dtype=np.bool_)
     taken = np.zeros(n_views, dtype=np.bool_)
     rarest = by_allowed[:0]
-    d, expand, unit = 0, True, 0
+    wf = w.astype(np.float64) / total
+    # the Lagrangian's state of the node on the stack with m views to go, by m
+    n_lag = len(lag_steps)
+    theta = np.ones(n_rows)  # the iterate
+    lag_theta = np.ones((n_lag, n_rows))  # the best prices' theta
+    lag_p = np.zeros((n_lag, n_views))
+    lag_base = np.zeros(n_lag)
+    lag_on = np.zeros(n_lag, dtype=np.bool_)
+    lag_new = np.zeros(n_views)
+    theta_new = np.zeros(n_rows)
+    price = np.zeros(n_views)
+    hits = np.zeros(n_rows, dtype=np.int64)
+    direction = np.zeros(n_rows)
+    top_v = np.zeros(k, dtype=np.int64)
+    top_p = np.zeros(k)
+    d, expand, unit, due = 0, True, 0, False
     while True:
         if expand:
             expand = False
@@ -738,6 +864,20 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                         order[d, :n_alt] = alt[:n_alt]
                         n = n_alt
                         rarest = by_weight[:n_w]
+            if m < n_lag:
+                lag_on[m] = False
+                if n > 0 and lag_steps[m] > 0:
+                    if d < unit_depth:  # above the units, from the parent's best (see below)
+                        for t in range(n_unc):
+                            theta[uncovered[t]] = lag_theta[m + 1, uncovered[t]] if d > 0 and m + 1 < n_lag else 1.0
+                    need_f = (thr - cov[d]) / total
+                    f, base = _lagrange(theta, uncovered, n_unc, wf, excluded, m, lag_steps[m], need_f - LAG_AIM,
+                                        vc_indptr, vc_indices, cv_indptr, cv_indices, price, lag_p[m], lag_theta[m],
+                                        hits, direction, top_v, top_p)
+                    if f < need_f - LAG_EPS:
+                        n = 0
+                    else:
+                        lag_on[m], lag_base[m] = True, base
             sub = order[d, :n].copy()
             order[d, :n] = sub[np.argsort(-gain[sub], kind="mergesort")]
             n_cand[d] = n
@@ -748,9 +888,34 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             _add(c, vc_indptr, vc_indices, cv_indptr, cv_indices, w, cnt, gain, -1)
             excluded[c] = d + 1
             chosen[d] = -1
+            due = True
         m = k - d
         nxt = -1
         while pos[d] < n_cand[d]:
+            if due and m < n_lag and lag_on[m] and lag_resteps > 0:
+                # the child tried last now excluded: better prices may close the node
+                n_unc = 0
+                for r in merged:
+                    if cnt[r] == 0:
+                        uncovered[n_unc] = r
+                        n_unc += 1
+                        if d < unit_depth:
+                            # above the units, every worker must walk the same tree whichever units it
+                            # searched, so its bounds start from the node's best prices, not the iterate
+                            theta[r] = lag_theta[m, r]
+                need_f = (thr - cov[d]) / total
+                f, base = _lagrange(theta, uncovered, n_unc, wf, excluded, m, lag_resteps, need_f - LAG_AIM,
+                                    vc_indptr, vc_indices, cv_indptr, cv_indices, price, lag_new, theta_new, hits,
+                                    direction, top_v, top_p)
+                _top_views(lag_p[m], excluded, m, top_v, top_p)
+                if f < lag_base[m] + top_p[:m].sum():
+                    lag_p[m, :] = lag_new
+                    lag_base[m] = base
+                    for t in range(n_unc):
+                        lag_theta[m, uncovered[t]] = theta_new[uncovered[t]]
+                if f < need_f - LAG_EPS:
+                    break
+            due = False
             c = order[d, pos[d]]
             pos[d] += 1
             top[:m - 1] = 0
@@ -761,6 +926,19 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             if cov[d] + gain[c] + top[:m - 1].sum() < thr:
                 excluded[c] = d + 1
                 continue
+            if m < n_lag and lag_on[m]:  # the node's prices bound the child's
+                if m == 3:  # by the views' prices over the node's classes (c's pairs cost little more)
+                    _top_views(lag_p[m], excluded, m, top_v, top_p)
+                    b = lag_base[m] + lag_p[m, c] + top_p[:m - 1].sum()
+                    for j in range(m):
+                        if top_v[j] == c:
+                            b = lag_base[m] + top_p[:m].sum()
+                else:
+                    b = _child_bound(c, m, lag_base[m], lag_p[m], lag_theta[m], wf, cnt, excluded, vc_indptr,
+                                     vc_indices, cv_indptr, cv_indices, price, top_v, top_p)
+                if b < (thr - cov[d]) / total - LAG_EPS:
+                    excluded[c] = d + 1
+                    continue
             if m == 3:  # the child has two views to go: price its pairs without updating the state
                 if stop[0] != 0 or late[0] != 0:
                     return STOPPED
@@ -776,6 +954,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                 unit += 1
                 if claims[unit - 1] != 0 and claims[unit - 1] != me:
                     excluded[c] = d + 1
+                    due = True  # as if searched: the tree above the units is every worker's
                     continue
                 claims[unit - 1] = me
             nxt = c
