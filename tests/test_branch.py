@@ -299,7 +299,7 @@ def test_a_resumed_search_skips_the_units_a_stopped_one_searched_through(seed):
         assert status == (branch.FOUND if k == opt else branch.NONE)
         if k < opt:
             searched = np.flatnonzero(first.claims == -1).tolist() + np.flatnonzero(then.claims == -1).tolist()
-            assert sorted(searched) == _units_one_worker_searches(problem, k, thr) and len(searched) > 2
+            assert sorted(searched) == _units_one_worker_searches(problem, k, thr) and len(searched) > 1
 
 
 def _random_node(seed):

@@ -778,7 +778,9 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
     lag_base = np.zeros(n_lag)
     lag_on = np.zeros(n_lag, dtype=np.bool_)
     lag_new = np.zeros(n_views)
-    theta_new = np.zeros(n_rows)
+    lag_new_theta = np.zeros(n_rows)
+    lag_iter = np.ones((n_lag, n_rows))  # above the units: each node's own iterate
+    theta_aside = np.zeros(n_rows)  # the subtrees' iterate, meanwhile
     price = np.zeros(n_views)
     hits = np.zeros(n_rows, dtype=np.int64)
     direction = np.zeros(n_rows)
@@ -867,9 +869,9 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             if m < n_lag:
                 lag_on[m] = False
                 if n > 0 and lag_steps[m] > 0:
-                    if d < unit_depth:  # above the units, from the parent's best (see below)
+                    if d < unit_depth:  # above the units, from the parent's own iterate (see below)
                         for t in range(n_unc):
-                            theta[uncovered[t]] = lag_theta[m + 1, uncovered[t]] if d > 0 and m + 1 < n_lag else 1.0
+                            theta[uncovered[t]] = lag_iter[m + 1, uncovered[t]] if d > 0 and m + 1 < n_lag else 1.0
                     need_f = (thr - cov[d]) / total
                     f, base = _lagrange(theta, uncovered, n_unc, wf, excluded, m, lag_steps[m], need_f - LAG_AIM,
                                         vc_indptr, vc_indices, cv_indptr, cv_indices, price, lag_p[m], lag_theta[m],
@@ -878,6 +880,9 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                         n = 0
                     else:
                         lag_on[m], lag_base[m] = True, base
+                        if d < unit_depth:
+                            for t in range(n_unc):
+                                lag_iter[m, uncovered[t]] = theta[uncovered[t]]
             sub = order[d, :n].copy()
             order[d, :n] = sub[np.argsort(-gain[sub], kind="mergesort")]
             n_cand[d] = n
@@ -901,18 +906,23 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                         n_unc += 1
                         if d < unit_depth:
                             # above the units, every worker must walk the same tree whichever units it
-                            # searched, so its bounds start from the node's best prices, not the iterate
-                            theta[r] = lag_theta[m, r]
+                            # searched: the node's bounds go on from its own iterate, not the subtrees'
+                            theta_aside[r] = theta[r]
+                            theta[r] = lag_iter[m, r]
                 need_f = (thr - cov[d]) / total
                 f, base = _lagrange(theta, uncovered, n_unc, wf, excluded, m, lag_resteps, need_f - LAG_AIM,
-                                    vc_indptr, vc_indices, cv_indptr, cv_indices, price, lag_new, theta_new, hits,
+                                    vc_indptr, vc_indices, cv_indptr, cv_indices, price, lag_new, lag_new_theta, hits,
                                     direction, top_v, top_p)
                 _top_views(lag_p[m], excluded, m, top_v, top_p)
                 if f < lag_base[m] + top_p[:m].sum():
                     lag_p[m, :] = lag_new
                     lag_base[m] = base
                     for t in range(n_unc):
-                        lag_theta[m, uncovered[t]] = theta_new[uncovered[t]]
+                        lag_theta[m, uncovered[t]] = lag_new_theta[uncovered[t]]
+                if d < unit_depth:  # (the subtrees go on from theirs)
+                    for t in range(n_unc):
+                        r = uncovered[t]
+                        lag_iter[m, r], theta[r] = theta[r], theta_aside[r]
                 if f < need_f - LAG_EPS:
                     break
             due = False
