@@ -42,7 +42,7 @@ from .record import RCC_TOLERANCE
 FOUND, NONE, STOPPED = 1, 0, -1
 #: Subgradient steps of the Lagrangian bound (:func:`_lagrange`) at a node with m views to go,
 #: by m (none at m < 3, where pairs are priced exactly, or past the end)...
-LAG_STEPS = np.array([0, 0, 0, 5, 40, 40, 40, 40, 40], dtype=np.int64)
+LAG_STEPS = np.array([0, 0, 0, 5, 12, 12, 12, 12, 12], dtype=np.int64)
 #: ... and after each child searched, with that child excluded (from the last iterate: restarting
 #: from the best one made the search 3x slower on turbine_rotor, 6 views at RCC 0.99).
 LAG_RESTEPS = 3
