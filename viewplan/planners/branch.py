@@ -2,7 +2,7 @@
 
 The MILP's LP relaxation is weak on partial cover (RCC < 1: fractional views cover a little of
 everything), so it rarely proves that one view fewer than the plan cannot reach the target. For
-the small plans typical of such RCCs, a depth-first search over view sets does, using three facts:
+the small plans typical of such RCCs, a depth-first search over view sets does, using four facts:
 
 - **branching**: some set Q of uncovered face classes weighs more than the area the RCC may leave
   uncovered (the slack), so a complete plan has a view on one of them; branch over those views,
@@ -15,11 +15,18 @@ the small plans typical of such RCCs, a depth-first search over view sets does, 
   rarest uncovered classes and its partner over those of the rarest classes it leaves (below RCC 1
   over all views, by bound), each priced by bit sets over the uncovered classes, without updating
   the state. A word's set bits times its lightest and heaviest class weight bound what it holds
-  (one popcount each, classes sorted by weight); most pairs are decided by those bounds alone.
+  (one popcount each, classes sorted by weight); most pairs are decided by those bounds alone;
+- **the LP relaxation's bound, by its Lagrangian dual**, below RCC 1 at nodes with 3 to 8 views
+  to go and for their children (:func:`_lagrange`, :func:`_child_bound`): prices on the uncovered classes bound
+  what the remaining views add. The LP lets fractional views cover a little of everything, so at
+  the root it proves little (turbine_rotor: 5 fractional views reach RCC 0.99, 7 are needed), but
+  with a few views chosen it is far tighter than the sum of the best gains, and it prunes most
+  nodes with 3 or 4 views to go outright.
 
 Weights are integers (areas scaled so the total is 2^52, at least 1 each): the search is exact and
-a proof of "no" is not at the mercy of float summation order. Plans it finds are re-checked in
-floats.
+a proof of "no" is not at the mercy of float summation order. The Lagrangian bound alone is summed
+in floats, and prunes only below the need by a margin (:data:`LAG_EPS` of the total) far above
+their rounding. Plans it finds are re-checked in floats.
 """
 
 from __future__ import annotations
@@ -40,8 +47,8 @@ from . import exact
 from .record import RCC_TOLERANCE
 
 FOUND, NONE, STOPPED = 1, 0, -1
-#: Subgradient steps of the Lagrangian bound (:func:`_lagrange`) at a node with m views to go,
-#: by m (none at m < 3, where pairs are priced exactly, or past the end)...
+#: Subgradient steps of the Lagrangian bound (:func:`_lagrange`, below RCC 1) at a node with m
+#: views to go, by m (none at m < 3, where pairs are priced exactly, or past the end)...
 LAG_STEPS = np.array([0, 0, 0, 5, 12, 12, 12, 12, 12], dtype=np.int64)
 #: ... and after each child searched, with that child excluded (from the last iterate: restarting
 #: from the best one made the search 3x slower on turbine_rotor, 6 views at RCC 0.99).
@@ -318,9 +325,12 @@ class Search:
             me = self._workers
         try:
             p, out = self.p, np.full(self.k, -1, dtype=np.int64)
+            # at RCC 1 fractions of views cover every class: the LP prunes next to nothing there
+            # (ycb_mustard_bottle, 5 views: 25.2 s with its bound, 8.5 s without)
+            steps = LAG_STEPS if self.thr < p.weights.sum() else LAG_STEPS[:0]
             status = _search(self.k, self.thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr,
                              p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, p.merged, p.by_ratio, p.span,
-                             self.stop, self.halt, self.claims, me, self.unit_depth, LAG_STEPS, LAG_RESTEPS, out)
+                             self.stop, self.halt, self.claims, me, self.unit_depth, steps, LAG_RESTEPS, out)
             if status == FOUND:
                 self.halt[0] = 1  # the others may stop
             with self._cond:
