@@ -615,6 +615,17 @@ def _pair(gain, ubits, c0, need, slack, excluded, gain0, overlap, bits, w, class
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _list_uncovered(classes, cnt, out):
+    """The classes of ``classes`` that no chosen view sees, in that order, into ``out``: their number."""
+    n = 0
+    for r in classes:
+        if cnt[r] == 0:
+            out[n] = r
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _top_views(price, excluded, m, top_v, top_p):
     """The m allowed views of highest price into top_v (prices into top_p), in decreasing order;
     -1 and 0 past the allowed views."""
@@ -639,8 +650,8 @@ def _lagrange(theta, uncovered, n_unc, wf, excluded, m, iters, target, vc_indptr
     theta in [0, 1], m views add at most sum_r (w_r - p_r) + the m highest view prices
     sum_{r in v} p_r (over uncovered r). Projected subgradient steps on theta (Polyak's, towards
     ``target``), from theta as given, which it leaves at the last iterate; stops once below target.
-    Returns (bound, its sum_r (w_r - p_r)) with the view prices of the best iterate in
-    ``best_price``."""
+    Returns (bound, its sum_r (w_r - p_r)), with the best iterate's view prices in ``best_price``
+    and its theta in ``best_theta`` (over the uncovered classes)."""
     best, best_base = np.inf, 0.0
     price[:] = 0.0
     base = 0.0
@@ -803,11 +814,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
             if stop[0] != 0 or late[0] != 0:
                 return STOPPED
             m = k - d
-            n_unc = 0
-            for r in merged:
-                if cnt[r] == 0:
-                    uncovered[n_unc] = r
-                    n_unc += 1
+            n_unc = _list_uncovered(merged, cnt, uncovered)
             if m == 3:
                 ubits[:] = 0
                 _set_bits(ubits, uncovered, n_unc)
@@ -865,11 +872,7 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
                 if acc <= slack:  # everything reachable fits the slack: k - 1 views would do
                     n = 0
                 elif slack > 0:  # the same rule over classes taken by weight per view: keep the fewer views
-                    n_w = 0
-                    for r in by_ratio:
-                        if cnt[r] == 0:
-                            by_weight[n_w] = r
-                            n_w += 1
+                    n_w = _list_uncovered(by_ratio, cnt, by_weight)
                     n_alt, acc = _branch_views(by_weight, n_w, lost, slack, n, allowed, excluded, w, cv_indptr,
                                                cv_indices, listed, alt)
                     if acc > slack and n_alt < n:
@@ -909,16 +912,14 @@ def _search(k, thr, total, vc_indptr, vc_indices, cv_indptr, cv_indices, w, gain
         while pos[d] < n_cand[d]:
             if due and m < n_lag and lag_on[m] and lag_resteps > 0:
                 # the child tried last now excluded: better prices may close the node
-                n_unc = 0
-                for r in merged:
-                    if cnt[r] == 0:
-                        uncovered[n_unc] = r
-                        n_unc += 1
-                        if d < unit_depth:
-                            # above the units, every worker must walk the same tree whichever units it
-                            # searched: the node's bounds go on from its own iterate, not the subtrees'
-                            theta_aside[r] = theta[r]
-                            theta[r] = lag_iter[m, r]
+                n_unc = _list_uncovered(merged, cnt, uncovered)
+                if d < unit_depth:
+                    # above the units, every worker must walk the same tree whichever units it
+                    # searched: the node's bounds go on from its own iterate, not the subtrees'
+                    for t in range(n_unc):
+                        r = uncovered[t]
+                        theta_aside[r] = theta[r]
+                        theta[r] = lag_iter[m, r]
                 need_f = (thr - cov[d]) / total
                 f, base = _lagrange(theta, uncovered, n_unc, wf, excluded, m, lag_resteps, need_f - LAG_AIM,
                                     vc_indptr, vc_indices, cv_indptr, cv_indices, price, lag_new, lag_new_theta, hits,
