@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from viewplan.cli import add_export_options, export_with_options, point
@@ -30,8 +31,9 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
 
 
 def camera_option(value: str | None):
-    """A generator spec goes as it is; a local camera JSON file is read here and sent as a list."""
-    if value is not None and value.lower().endswith(".json"):
+    """A generator spec goes as it is; a local camera JSON file is read here and sent as a list
+    (the server never opens a file a client names)."""
+    if value is not None and (value.lower().rstrip("/.").endswith(".json") or os.path.isfile(value)):
         try:
             with open(value) as f:
                 return json.load(f)
@@ -69,7 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="viewplan-client", description="Client for the viewplan gRPC service")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--address", default="127.0.0.1:50051")
-    common.add_argument("--token", default=None)
+    common.add_argument("--token", default=None, help="bearer token (visible to local users in ps: prefer "
+                        "--token-file or VIEWPLAN_TOKEN)")
+    common.add_argument("--token-file", default=None, metavar="PATH", help="read the token from this file")
     common.add_argument("--json", action="store_true")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plan", parents=[common], help="upload a mesh and plan views")
@@ -96,7 +100,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        with Client(args.address, args.token) as c:
+        token = args.token
+        if args.token_file:
+            try:
+                with open(args.token_file) as f:
+                    token = f.readline().strip()
+            except OSError as exc:
+                raise ClientError("INVALID_ARGUMENT", f"--token-file: {exc.strerror}") from None
+        with Client(args.address, token or os.environ.get("VIEWPLAN_TOKEN") or None) as c:
             if args.command == "plan":
                 out = cmd_plan(c, args)
             elif args.command == "status":

@@ -45,13 +45,15 @@ def run(args) -> int:
 
     import viewplan_client as vcl
 
+    from .config import ServerConfig
     from .main import create_server, start, stop
 
     with tempfile.TemporaryDirectory() as tmp:
         mesh = Path(tmp) / "ico.ply"
         trimesh.creation.icosphere(subdivisions=3).export(mesh)
-        server, port, parts = create_server("127.0.0.1:0", str(Path(tmp) / "data"), workers=args.workers,
-                                            max_watchers=args.streams + args.clients + 8)
+        config = ServerConfig(data_dir=str(Path(tmp) / "data"), workers=args.workers,
+                              max_watchers=args.streams + args.clients + 8)
+        server, port, parts = create_server("127.0.0.1:0", config)
         start(server, parts)
         address = f"127.0.0.1:{port}"
         try:

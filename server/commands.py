@@ -6,20 +6,16 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from dataclasses import fields
+
+    from .config import ServerConfig
+
     p.add_argument("--address", default="127.0.0.1:50051", help="host:port (loopback by default)")
-    p.add_argument("--data-dir", default="viewplan-data")
-    p.add_argument("--workers", type=int, default=1, help="jobs run at once, one process (or Ray task) each")
-    p.add_argument("--max-mesh-mb", type=float, default=256.0)
-    p.add_argument("--max-queued", type=int, default=64)
-    p.add_argument("--tls-cert", default=None)
-    p.add_argument("--tls-key", default=None)
-    p.add_argument("--token", default=None, help="require 'authorization: Bearer TOKEN'")
-    p.add_argument("--max-watchers", type=int, default=256, help="WatchJob streams open at once")
-    p.add_argument("--max-uploads", type=int, default=16, help="UploadMesh streams open at once")
-    p.add_argument("--max-job-seconds", type=float, default=3600.0,
-                   help="largest time_limit a job may ask for (seconds)")
-    p.add_argument("--ray", default=None, metavar="ADDRESS",
-                   help="run jobs as tasks on the Ray cluster at host:port (or auto); needs the ray extra")
+    for f in fields(ServerConfig):
+        p.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=f.metadata["type"], default=f.default,
+                       help=f"{f.metadata['help']} (default: {f.default})")
+    p.add_argument("--token-file", default=None, metavar="PATH",
+                   help="read the bearer token from the first line of this file (or set VIEWPLAN_TOKEN)")
 
 
 def _run(args) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
+from viewplan import cameras as vc
 from viewplan.errors import CameraError, InvalidInputError
 from viewplan.spec import JobSpec
 from viewplan_client.v1 import viewplan_pb2 as pb
@@ -25,6 +26,8 @@ _STRINGS = ("method", "visibility", "start", "protocol")
 
 
 def proto_path(field: str) -> str:
+    if field.startswith("cameras["):  # an entry of an explicit list: cameras[3].znear
+        return f"spec.cameras.list.{field}"
     return PROTO_PATHS.get(field, f"spec.{field}") if field else "spec"
 
 
@@ -62,9 +65,12 @@ def spec_from_proto(msg: pb.JobSpec) -> StoredJob:
     fields: dict = {"visibility_only": msg.visibility_only, "prune": msg.prune, "tour": msg.tour}
     if msg.tour_start:
         fields["tour_start"] = tuple(msg.tour_start)
-    if which == "generator":
-        if msg.cameras.generator.lower().endswith(".json"):
-            raise CameraError("server-side camera files are not allowed; send an explicit list", "spec.cameras")
+    if which == "generator":  # never a file name: a client's camera file comes as a list
+        try:
+            vc.parse_generator(msg.cameras.generator)
+        except CameraError as exc:
+            raise CameraError(f"{str(exc).removeprefix('cameras: ')}; send camera files as spec.cameras.list",
+                              "spec.cameras.generator") from None
         fields["cameras"] = msg.cameras.generator
     elif which == "list":
         if not msg.cameras.list.cameras:
@@ -116,15 +122,23 @@ def spec_to_proto(job: StoredJob) -> pb.JobSpec:
     return out
 
 
-def job_to_proto(job: dict, summary: bool = False) -> pb.Job:
-    """A stored job; a ``summary`` (list replies, watch events) leaves out an explicit camera list,
-    which can be megabytes, and gives its length as ``n_cameras``."""
-    p = job["progress"]
-    spec = spec_to_proto(StoredJob.from_dict(job["spec"]))
+def replies(job: StoredJob) -> tuple[bytes, bytes, int]:
+    """What the store keeps to answer for a job without parsing its spec again: the reply's spec
+    in full, the same without an explicit camera list (which can be megabytes), and the list's length."""
+    spec = spec_to_proto(job)
     n_cameras = len(spec.cameras.list.cameras) if spec.cameras.WhichOneof("source") == "list" else 0
-    if summary and n_cameras:
+    full = spec.SerializeToString()
+    if n_cameras:
         spec.cameras.list.Clear()
-    return pb.Job(job_id=job["id"], state=STATES[job["state"]], spec=spec, n_cameras=n_cameras,
+    return full, spec.SerializeToString(), n_cameras
+
+
+def job_to_proto(job: dict) -> pb.Job:
+    """A job row of the store (:meth:`viewplan_server.store.Store.reply_row`), its ``spec_pb`` the full
+    spec or the summary."""
+    p = job["progress"]
+    return pb.Job(job_id=job["id"], state=STATES[job["state"]], spec=pb.JobSpec.FromString(job["spec_pb"]),
+                  n_cameras=job["n_cameras"],
                   progress=pb.Progress(stage=p.get("stage", ""), fraction=p.get("fraction", 0.0),
                                        episode=p.get("episode", 0), current_views=p.get("current_views", 0),
                                        best_views=p.get("best_views", 0)),
@@ -168,6 +182,8 @@ def page_token(row: dict) -> str:
 def after_token(token: str) -> tuple | None:
     if not token:
         return None
+    if len(token) > 512:  # a token this server gives is about 100 characters
+        raise BadRequest("page_token: not a token this server gave")
     try:
         created, key = json.loads(bytes.fromhex(token))
         return float(created), str(key)

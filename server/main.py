@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import hmac
+import os
 import signal
 import sys
 import threading
 from concurrent import futures
+from dataclasses import fields
 from pathlib import Path
 
 import grpc
@@ -16,6 +18,8 @@ from grpc_reflection.v1alpha import reflection
 from viewplan_client.v1 import viewplan_pb2 as pb
 from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
 
+from . import convert
+from .config import ServerConfig
 from .service import ViewPlanner
 from .store import Store
 from .worker import Manager
@@ -56,46 +60,46 @@ class TokenAuth(grpc.ServerInterceptor):
 UNARY_THREADS = 32
 
 
-def create_server(address="127.0.0.1:0", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
-                  tls_key=None, token=None, max_queued=64, max_watchers=256, max_uploads=16,
-                  max_job_seconds=3600.0, ray=None):
+def create_server(address: str = "127.0.0.1:0", config: ServerConfig | None = None):
     """Build the server (not started) and bind it: returns ``(server, port, parts)`` where ``parts``
-    holds the ``store``, the job ``manager`` and the ``health`` servicer. ``127.0.0.1:0`` picks a free
-    port, as tests do. Start with :func:`start`, stop with :func:`stop`.
+    holds the ``store``, the job ``manager``, the ``servicer`` and the ``health`` servicer.
+    ``127.0.0.1:0`` picks a free port, as tests do. Start with :func:`start`, stop with :func:`stop`.
 
     Streams cannot starve the rest: at most ``max_watchers`` WatchJob and ``max_uploads`` UploadMesh
     streams are open at once (more get RESOURCE_EXHAUSTED), and the thread pool holds
     :data:`UNARY_THREADS` more than they can take, for unary calls and health checks.
 
-    ``ray`` (``host:port`` of a Ray head, or ``auto``) runs the jobs as tasks on that cluster
+    ``config.ray`` (``host:port`` of a Ray head, or ``auto``) runs the jobs as tasks on that cluster
     (:mod:`viewplan_server.ray_jobs`); the ``ray`` extra must be installed."""
-    store = Store(data_dir)
+    config = config or ServerConfig()
+    store = Store(config.data_dir)
     store.clear_uploads()
+    for job_id, spec in store.without_replies():  # jobs of a data dir from before replies were stored
+        store.set_replies(job_id, convert.replies(convert.StoredJob.from_dict(spec)))
     recovered = store.recover()
-    if ray:
+    if config.ray:
         from .ray_jobs import RayManager
 
-        manager = RayManager(store, ray, workers)
+        manager = RayManager(store, config.ray, config.workers)
     else:
-        manager = Manager(store, workers)
-    interceptors = [TokenAuth(token)] if token else []
-    threads = max_watchers + max_uploads + UNARY_THREADS
+        manager = Manager(store, config.workers, config.max_job_seconds)
+    interceptors = [TokenAuth(config.token)] if config.token else []
+    threads = config.max_watchers + config.max_uploads + UNARY_THREADS
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=threads), interceptors=interceptors,
                          options=[("grpc.max_receive_message_length", 4 << 20),
                                   ("grpc.max_send_message_length", 4 << 20)])
-    servicer = ViewPlanner(store, manager, max_mesh_mb, max_queued, max_watchers, max_uploads, max_job_seconds)
+    servicer = ViewPlanner(store, manager, config)
     pb_grpc.add_ViewPlannerServicer_to_server(servicer, server)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
     reflection.enable_server_reflection((SERVICE, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
-    if tls_cert or tls_key:
-        if not (tls_cert and tls_key):
-            raise ValueError("--tls-cert and --tls-key go together")
-        creds = grpc.ssl_server_credentials([(Path(tls_key).read_bytes(), Path(tls_cert).read_bytes())])
+    if config.tls_cert:
+        creds = grpc.ssl_server_credentials([(Path(config.tls_key).read_bytes(), Path(config.tls_cert).read_bytes())])
         port = server.add_secure_port(address, creds)
     else:
         port = server.add_insecure_port(address)
-    return server, port, {"store": store, "manager": manager, "health": health_servicer, "recovered": recovered}
+    return server, port, {"store": store, "manager": manager, "servicer": servicer, "health": health_servicer,
+                          "recovered": recovered}
 
 
 def start(server, parts) -> None:
@@ -109,34 +113,45 @@ def stop(server, parts, grace: float = 10.0) -> None:
     """Report NOT_SERVING, drain in-flight RPCs, put running jobs back in the queue."""
     for name in ("", SERVICE):
         parts["health"].set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
+    parts["servicer"].changes.stop()  # open watch streams end now, not after the grace
     server.stop(grace=grace).wait()
     parts["manager"].stop()
 
 
-def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_mesh_mb=256.0, tls_cert=None,
-          tls_key=None, token=None, max_queued=64, max_watchers=256, max_uploads=16, max_job_seconds=3600.0,
-          ray=None) -> int:
+def read_token(token: str | None, token_file: str | None) -> str | None:
+    """The bearer token: ``--token``, else the first line of ``--token-file``, else ``$VIEWPLAN_TOKEN``."""
+    if token_file:
+        try:
+            token = Path(token_file).read_text().strip().splitlines()[0].strip()
+        except (OSError, IndexError, UnicodeDecodeError):
+            raise ValueError("--token-file: cannot read a token from that file") from None
+    token = token or os.environ.get("VIEWPLAN_TOKEN") or None
+    if token is not None and not token.isprintable():
+        raise ValueError("the token must be printable characters")
+    return token
+
+
+def serve(address: str = "127.0.0.1:50051", config: ServerConfig | None = None) -> int:
     from viewplan.errors import InvalidInputError
 
+    config = config or ServerConfig()
     try:
-        server, port, parts = create_server(address, data_dir, workers, max_mesh_mb, tls_cert, tls_key, token,
-                                            max_queued, max_watchers, max_uploads, max_job_seconds, ray)
+        server, port, parts = create_server(address, config)
     except (ValueError, OSError, InvalidInputError) as exc:
         print(f"viewplan serve: {exc}", file=sys.stderr)
         return 2
     if port == 0:
         print(f"viewplan serve: cannot bind {address}", file=sys.stderr)
         return 1
+    done = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):  # a second signal while stopping only sets it again
+        signal.signal(sig, lambda signum, frame: done.set())
     start(server, parts)
     host = address.rsplit(":", 1)[0]
     recovered = parts["recovered"]
-    where = f"{workers} Ray tasks on {ray}" if ray else f"{workers} workers"
-    print(f"viewplan serve: listening on {host}:{port} (data {data_dir}, {where}"
+    where = f"{config.workers} Ray tasks on {config.ray}" if config.ray else f"{config.workers} workers"
+    print(f"viewplan serve: listening on {host}:{port} (data {config.data_dir}, {where}"
           f"{', re-queued ' + str(len(recovered)) + ' interrupted jobs' if recovered else ''})", flush=True)
-
-    done = threading.Event()
-    signal.signal(signal.SIGTERM, lambda signum, frame: done.set())
-    signal.signal(signal.SIGINT, lambda signum, frame: done.set())
     while not done.wait(0.5):  # a signal taken by another thread only wakes a main thread that polls
         pass
     stop(server, parts)
@@ -145,5 +160,10 @@ def serve(address="127.0.0.1:50051", data_dir="viewplan-data", workers=1, max_me
 
 
 def run(args) -> int:
-    return serve(args.address, args.data_dir, args.workers, args.max_mesh_mb, args.tls_cert, args.tls_key,
-                 args.token, args.max_queued, args.max_watchers, args.max_uploads, args.max_job_seconds, args.ray)
+    try:
+        token = read_token(args.token, args.token_file)
+        config = ServerConfig(**{f.name: getattr(args, f.name) for f in fields(ServerConfig)} | {"token": token})
+    except ValueError as exc:
+        print(f"viewplan serve: {exc}", file=sys.stderr)
+        return 2
+    return serve(args.address, config)

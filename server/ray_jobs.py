@@ -97,18 +97,13 @@ class RayManager(threading.Thread):
             self._submit(job)
 
     def _submit(self, job: dict) -> None:
-        from viewplan import mesh as vm
         from viewplan.errors import InvalidInputError
 
         from .convert import StoredJob
 
         stored = StoredJob.from_dict(job["spec"])
-        meta = self.store.get_mesh(stored.mesh_id)
-        if meta is None:
-            self.store.finish(job["id"], st.FAILED, f"mesh {stored.mesh_id} is gone")
-            return
         try:
-            mesh = vm.load(self.store.mesh_path(stored.mesh_id, meta["filename"]), name=meta["filename"])
+            mesh = self.store.load_mesh(stored.mesh_id)
         except InvalidInputError as exc:
             self.store.finish(job["id"], st.FAILED, str(exc))
             return
@@ -141,7 +136,7 @@ class RayManager(threading.Thread):
 
     def _cancels(self) -> None:
         for job_id, (ref, cancel_seen) in list(self._running.items()):
-            job = self.store.get_job(job_id)
+            job = self.store.status(job_id)
             if not (job and job["cancel"]):
                 continue
             if cancel_seen is None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import hashlib
 import os
@@ -9,15 +10,17 @@ import threading
 import time
 from pathlib import Path
 
+from viewplan import cameras as vc
 from viewplan import mesh as vm
 from viewplan import pipeline
-from viewplan.errors import InvalidInputError, MeshError
+from viewplan.errors import InvalidInputError
 from viewplan_client.v1 import viewplan_pb2 as pb
 from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
 
-from . import convert
+from . import convert, ingest
 from . import store as st
-from .errors import BadRequest, FailedPrecondition, NotFound, ResourceExhausted, mapped
+from .config import ServerConfig
+from .errors import BadRequest, FailedPrecondition, NotFound, ResourceExhausted, ServiceError, mapped
 
 CHUNK = 1 << 20  # 1 MiB, the most a chunk may carry either way
 WATCH_POLL_S = 0.3
@@ -46,13 +49,84 @@ class Slots:
             self._sem.release()
 
 
+#: A watched job's latest summary: its ``updated`` time, the reply, and whether it has ended.
+Seen = collections.namedtuple("Seen", "updated job terminal")
+
+
+class Changes(threading.Thread):
+    """One thread polls the store for the jobs that streams watch and hands each changed job, as a
+    summary reply, to all of them: a watch stream costs no query of its own, however many are open."""
+
+    def __init__(self, store: st.Store, poll_s: float = WATCH_POLL_S):
+        super().__init__(daemon=True, name="watch-poll")
+        self._store, self._poll_s = store, poll_s
+        self._cond = threading.Condition()
+        self._watched: collections.Counter = collections.Counter()
+        self._latest: dict[str, Seen | None] = {}
+        self._halt = threading.Event()
+
+    @contextlib.contextmanager
+    def watch(self, job_id: str):
+        """Follow ``job_id`` while the block runs; NotFound when no such job is stored."""
+        rows = self._store.summaries([job_id])
+        if job_id not in rows:
+            raise NotFound(f"job_id: no job {job_id!r}")
+        with self._cond:
+            self._watched[job_id] += 1
+            if self._latest.get(job_id) is None or rows[job_id]["updated"] > self._latest[job_id].updated:
+                self._latest[job_id] = _seen(rows[job_id])
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._watched[job_id] -= 1
+                if self._watched[job_id] <= 0:
+                    del self._watched[job_id]
+                    self._latest.pop(job_id, None)
+
+    def next(self, job_id: str, updated: float | None, timeout: float) -> Seen | None:
+        """The job's summary once it differs from the one of time ``updated`` (or after ``timeout``:
+        the same one); None once the job is gone."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._halt.is_set() or (self._latest.get(job_id) or Seen(0, 0, 0)).updated
+                                != updated, timeout)
+            return self._latest.get(job_id)
+
+    def run(self) -> None:
+        while not self._halt.wait(self._poll_s):
+            with self._cond:
+                ids = list(self._watched)
+            if not ids:
+                continue
+            rows = self._store.summaries(ids)
+            with self._cond:
+                for job_id in ids:
+                    if job_id not in self._watched:
+                        continue
+                    row, last = rows.get(job_id), self._latest.get(job_id)
+                    if row is None:
+                        self._latest[job_id] = None
+                    elif last is None or row["updated"] > last.updated:
+                        self._latest[job_id] = _seen(row)
+                self._cond.notify_all()
+
+    def stop(self) -> None:
+        self._halt.set()
+        with self._cond:
+            self._cond.notify_all()
+
+
+def _seen(row: dict) -> Seen:
+    return Seen(row["updated"], convert.job_to_proto(row), row["state"] in st.TERMINAL)
+
+
 class ViewPlanner(pb_grpc.ViewPlannerServicer):
-    def __init__(self, store: st.Store, manager, max_mesh_mb: float = 256.0, max_queued: int = 64,
-                 max_watchers: int = 256, max_uploads: int = 16, max_job_seconds: float = 3600.0):
-        self.store, self.manager = store, manager
-        self.max_mesh_bytes, self.max_queued = int(max_mesh_mb * (1 << 20)), max_queued
-        self.watchers, self.uploads = Slots(max_watchers, "WatchJob"), Slots(max_uploads, "UploadMesh")
-        self.max_job_seconds = max_job_seconds
+    def __init__(self, store: st.Store, manager, config: ServerConfig):
+        self.store, self.manager, self.config = store, manager, config
+        self.watchers = Slots(config.max_watchers, "WatchJob")
+        self.uploads = Slots(config.max_uploads, "UploadMesh")
+        self.changes = Changes(store)
+        self.changes.start()
 
     @mapped
     def UploadMesh(self, request_iterator, context):
@@ -66,10 +140,15 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
         head = first.header
         suffix = Path(head.filename).suffix.lower()
         if suffix not in vm.SUPPORTED_SUFFIXES:
-            raise BadRequest(f"header.filename: unsupported format {suffix!r}")
-        if head.total_size > self.max_mesh_bytes:
-            raise ResourceExhausted(f"mesh of {head.total_size} bytes exceeds the limit of {self.max_mesh_bytes}")
+            raise BadRequest(f"header.filename: unsupported format; use one of {', '.join(vm.SUPPORTED_SUFFIXES)}")
+        limit = self.config.max_mesh_bytes
+        if head.total_size > limit:
+            raise ResourceExhausted(f"header.total_size: {head.total_size} bytes exceeds the limit of {limit}")
+        if self.store.stored_bytes() + head.total_size > self.config.max_store_bytes:
+            raise ResourceExhausted(f"the stored meshes would exceed this server's {self.config.max_store_mb:g} MiB; "
+                                    "delete meshes (DeleteMesh) or ask its operator")
         tmp = self.store.root / "uploads" / f"{os.getpid()}-{time.monotonic_ns()}{suffix}"
+        arrays = tmp.with_suffix(".npz")
         digest, size = hashlib.sha256(), 0
         try:
             with open(tmp, "wb") as f:
@@ -91,40 +170,54 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
             if known:
                 return pb.UploadMeshResponse(mesh_id=mesh_id, already_stored=True, faces=known["faces"],
                                              vertices=known["vertices"])
-            mesh = vm.load(tmp, name=Path(head.filename).name)  # MeshError -> INVALID_ARGUMENT; nothing stored
+            parsed = ingest.parse(tmp, arrays, Path(head.filename).name)  # in a child process: nothing stored
+            if "error" in parsed:
+                raise InvalidInputError(parsed["error"], "chunk")
+            if "internal" in parsed:
+                raise ServiceError(parsed["internal"])
+            os.replace(arrays, self.store.arrays_path(mesh_id))
             os.replace(tmp, self.store.mesh_path(mesh_id, head.filename))
-            self.store.add_mesh(mesh_id, head.filename, size, mesh.n_faces, len(mesh.vertices))
-            return pb.UploadMeshResponse(mesh_id=mesh_id, faces=mesh.n_faces, vertices=len(mesh.vertices))
+            if not self.store.add_mesh(mesh_id, head.filename, size, parsed["faces"], parsed["vertices"],
+                                       parsed["arrays_size"], self.config.max_store_bytes):
+                self.store.mesh_path(mesh_id, head.filename).unlink(missing_ok=True)
+                self.store.arrays_path(mesh_id).unlink(missing_ok=True)
+                raise ResourceExhausted(f"the stored meshes would exceed this server's "
+                                        f"{self.config.max_store_mb:g} MiB; delete meshes (DeleteMesh) first")
+            return pb.UploadMeshResponse(mesh_id=mesh_id, faces=parsed["faces"], vertices=parsed["vertices"])
         finally:
             tmp.unlink(missing_ok=True)
+            arrays.unlink(missing_ok=True)
 
     @mapped
     def CreateJob(self, request, context):
         job = convert.spec_from_proto(request.spec)
-        if not request.spec.HasField("time_limit") and job.spec.time_limit > self.max_job_seconds:
-            job = convert.StoredJob(job.mesh_id, job.spec.replace(time_limit=self.max_job_seconds))  # unset: the cap
-        if job.spec.time_limit > self.max_job_seconds:
-            raise BadRequest(f"spec.time_limit: at most {self.max_job_seconds:g} seconds on this server, "
-                             f"got {job.spec.time_limit:g}")
-        meta = self.store.get_mesh(job.mesh_id)
-        if meta is None:
+        cap = self.config.max_job_seconds
+        if not request.spec.HasField("time_limit") and job.spec.time_limit > cap:
+            job = convert.StoredJob(job.mesh_id, job.spec.replace(time_limit=cap))  # unset: the cap
+        if job.spec.time_limit > cap:
+            raise BadRequest(f"spec.time_limit: at most {cap:g} seconds on this server, got {job.spec.time_limit:g}")
+        if isinstance(job.spec.cameras, dict):
+            try:
+                n = len(pipeline.cameras_for(job.spec, None))  # a list needs no mesh: bad cameras fail here
+            except InvalidInputError as exc:
+                raise convert.at_request_path(exc) from None
+        else:
+            n = vc.parse_generator(job.spec.cameras)[1]
+        pixels = n * job.spec.width * job.spec.height
+        if pixels > self.config.max_job_pixels:
+            raise BadRequest(f"spec.cameras: {n} cameras of {job.spec.width}x{job.spec.height} pixels make "
+                             f"{pixels:.3g} pixels; this server renders at most {self.config.max_job_pixels:.3g} "
+                             "per job (fewer cameras or smaller images)")
+        row = self.store.create_job(job.to_dict(), convert.replies(job), self.config.max_queued)
+        if row == "no mesh":
             raise NotFound(f"spec.mesh_id: no mesh {job.mesh_id!r}; upload it first")
-        try:
-            mesh = vm.load(self.store.mesh_path(job.mesh_id, meta["filename"]), name=meta["filename"])
-        except MeshError as exc:
-            raise FailedPrecondition(f"stored mesh is unreadable: {exc}") from None
-        try:
-            pipeline.cameras_for(job.spec, mesh)  # bad cameras fail here, not later in a worker
-        except InvalidInputError as exc:
-            raise convert.at_request_path(exc) from None
-        job = self.store.create_job(job.to_dict(), self.max_queued)
-        if job is None:
-            raise ResourceExhausted(f"the job queue is full ({self.max_queued} queued); retry later")
+        if row == "queue full":
+            raise ResourceExhausted(f"the job queue is full ({self.config.max_queued} queued); retry later")
         self.manager.wake.set()
-        return convert.job_to_proto(job)
+        return convert.job_to_proto(row)
 
     def _job(self, job_id: str) -> dict:
-        job = self.store.get_job(job_id)
+        job = self.store.reply_row(job_id)
         if job is None:
             raise NotFound(f"job_id: no job {job_id!r}")
         return job
@@ -136,7 +229,7 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
     @mapped
     def ListJobs(self, request, context):
         jobs, token = _page(self.store.list_jobs, request)
-        return pb.ListJobsResponse(jobs=[convert.job_to_proto(j, summary=True) for j in jobs], next_page_token=token)
+        return pb.ListJobsResponse(jobs=[convert.job_to_proto(j) for j in jobs], next_page_token=token)
 
     @mapped
     def DeleteJob(self, request, context):
@@ -168,19 +261,17 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
 
     @mapped
     def WatchJob(self, request, context):
-        with self.watchers.hold():
-            job = self._job(request.job_id)
-            last = None
+        with self.watchers.hold(), self.changes.watch(request.job_id):
+            updated = None
             while context.is_active():
-                if job["updated"] != last:
-                    last = job["updated"]
-                    yield pb.JobEvent(job=convert.job_to_proto(job, summary=True))
-                if job["state"] in st.TERMINAL:
-                    return
-                time.sleep(WATCH_POLL_S)
-                if not context.is_active():  # the client left (or the server stops): no more queries
-                    return
-                job = self._job(request.job_id)
+                seen = self.changes.next(request.job_id, updated, timeout=1.0)
+                if seen is None:
+                    raise NotFound(f"job_id: job {request.job_id!r} was deleted")
+                if seen.updated != updated:
+                    updated = seen.updated
+                    yield pb.JobEvent(job=seen.job)
+                    if seen.terminal:
+                        return
 
     @mapped
     def GetResult(self, request, context):

@@ -4,6 +4,7 @@ thread in the server hands queued jobs to at most N such processes and enforces 
 from __future__ import annotations
 
 import ctypes
+import json
 import multiprocessing as mp
 import signal
 import threading
@@ -48,9 +49,31 @@ class Reporter:
             raise Cancelled("cancelled by request")
 
 
+#: Signals a terminal or service manager sends to the whole process group. Worker processes never
+#: take them: the server stops them itself and re-queues their jobs (:meth:`Manager.stop`).
+GROUP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+
+
+def finite_result(result: dict) -> dict:
+    """``result`` unchanged when it holds only finite numbers and at least one view; otherwise an
+    :class:`InvalidInputError` (an input so extreme that the computation overflowed)."""
+    from viewplan.errors import InvalidInputError
+
+    try:
+        json.dumps(result, allow_nan=False)
+    except ValueError:
+        raise InvalidInputError("the plan has non-finite numbers (inputs too large or too small for the "
+                                "computation: camera positions, tour_start, limits)", "spec") from None
+    if not result.get("visibility_only") and not result.get("views"):
+        raise InvalidInputError("the plan selected no view: no candidate sees the mesh under the spec's limits",
+                                "spec")
+    return result
+
+
 def run_job(data_dir: str, job_id: str) -> None:
     """Process entry point: run the job's spec through the pipeline, store the result."""
     _die_with_parent()
+    signal.pthread_sigmask(signal.SIG_BLOCK, GROUP_SIGNALS)  # already blocked when started by the Manager
     from viewplan import pipeline
     from viewplan import visibility as vv
     from viewplan.errors import Cancelled, InvalidInputError
@@ -61,14 +84,12 @@ def run_job(data_dir: str, job_id: str) -> None:
     job = StoredJob.from_dict(store.get_job(job_id)["spec"])
     reporter = Reporter(lambda progress: store.set_progress(job_id, progress))
     try:
-        from viewplan import mesh as vm
-
-        meta = store.get_mesh(job.mesh_id)
-        mesh = vm.load(store.mesh_path(job.mesh_id, meta["filename"]), name=meta["filename"])
+        mesh = store.load_mesh(job.mesh_id)
         spec = job.spec.replace(mesh=mesh, cache_dir=str(store.root / "cache"))
         result = pipeline.run(spec, reporter, checkpoint=store.checkpoint_path(job_id))
+        record = finite_result(result.to_dict())
         vv.save(result.visibility, store.visibility_path(job_id))
-        store.finish(job_id, st.SUCCEEDED, result=result.to_dict())
+        store.finish(job_id, st.SUCCEEDED, result=record)
     except Cancelled:
         store.finish(job_id, st.CANCELLED, "cancelled by request")
     except InvalidInputError as exc:
@@ -81,54 +102,64 @@ def run_job(data_dir: str, job_id: str) -> None:
 
 
 class Manager(threading.Thread):
-    """Starts queued jobs in worker processes, at most ``workers`` at a time."""
+    """Starts queued jobs in worker processes, at most ``workers`` at a time; a job running longer
+    than ``max_job_seconds`` (rendering included) is stopped and fails."""
 
-    def __init__(self, store: st.Store, workers: int):
+    def __init__(self, store: st.Store, workers: int, max_job_seconds: float = float("inf")):
         super().__init__(daemon=True, name="job-manager")
-        self.store, self.workers = store, workers
+        self.store, self.workers, self.max_job_seconds = store, workers, max_job_seconds
         self._ctx = mp.get_context("spawn")
-        self._running: dict[str, tuple[mp.Process, float | None]] = {}
+        self._running: dict[str, tuple[mp.Process, float, float | None]] = {}  # process, start, cancel seen
         self._halt = threading.Event()
         self.wake = threading.Event()
 
     def run(self) -> None:
+        signal.pthread_sigmask(signal.SIG_BLOCK, GROUP_SIGNALS)  # inherited by the workers this thread starts
         while not self._halt.is_set():
             self._reap()
-            while len(self._running) < self.workers:
+            while len(self._running) < self.workers and not self._halt.is_set():
                 job = self.store.claim_next()
                 if job is None:
                     break
                 proc = self._ctx.Process(target=run_job, args=(str(self.store.root), job["id"]), daemon=True)
                 proc.start()
-                self._running[job["id"]] = (proc, None)
+                self._running[job["id"]] = (proc, time.monotonic(), None)
             self.wake.wait(0.2)
             self.wake.clear()
 
     def _reap(self) -> None:
-        for job_id, (proc, cancel_seen) in list(self._running.items()):
+        for job_id, (proc, started, cancel_seen) in list(self._running.items()):
             if not proc.is_alive():
                 proc.join()
                 del self._running[job_id]
-                job = self.store.get_job(job_id)
-                if job and job["state"] == st.RUNNING:  # died without recording an outcome
+                job = self.store.status(job_id)
+                if job and job["state"] == st.RUNNING and not self._halt.is_set():  # died without an outcome
                     self.store.finish(job_id, st.FAILED, f"worker process exited with code {proc.exitcode}")
                 continue
-            job = self.store.get_job(job_id)
+            if time.monotonic() - started > self.max_job_seconds:
+                self._end(job_id, st.FAILED, f"stopped after {self.max_job_seconds:g} s, this server's limit per "
+                          "job (rendering and planning); ask for fewer cameras, smaller images or a shorter "
+                          "time_limit")
+                continue
+            job = self.store.status(job_id)
             if job and job["cancel"]:
                 if cancel_seen is None:
-                    self._running[job_id] = (proc, time.monotonic())
+                    self._running[job_id] = (proc, started, time.monotonic())
                 elif time.monotonic() - cancel_seen > CANCEL_GRACE_S:  # e.g. inside a MILP solve
-                    proc.kill()
-                    proc.join()
-                    del self._running[job_id]
-                    self.store.finish(job_id, st.CANCELLED, "cancelled by request")
+                    self._end(job_id, st.CANCELLED, "cancelled by request")
+
+    def _end(self, job_id: str, state: str, error: str) -> None:
+        proc = self._running.pop(job_id)[0]
+        proc.kill()
+        proc.join()
+        self.store.finish(job_id, state, error)
 
     def stop(self) -> None:
         """Stop starting jobs, kill running ones and put them back in the queue."""
         self._halt.set()
         self.wake.set()
         self.join(timeout=5)
-        for proc, _ in self._running.values():
+        for proc, _, _ in self._running.values():
             proc.kill()
             proc.join()
         self._running.clear()

@@ -47,9 +47,10 @@ class InProcess:
     worker processes); subprocess servers remain for kill -9 and SIGTERM."""
 
     def __init__(self, data_dir, **options):
+        from viewplan_server.config import ServerConfig
         from viewplan_server.main import create_server, start
 
-        self.server, port, self.parts = create_server("127.0.0.1:0", str(data_dir), **options)
+        self.server, port, self.parts = create_server("127.0.0.1:0", ServerConfig(data_dir=str(data_dir), **options))
         assert port > 0
         self.address = f"127.0.0.1:{port}"
         start(self.server, self.parts)

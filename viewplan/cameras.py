@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+import numbers
+import re
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -22,6 +25,11 @@ DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_YFOV_DEG = 640, 480, 60.0
 DEFAULT_YFOV_RAD = float(np.radians(DEFAULT_YFOV_DEG))
 MAX_CAMERAS = 100_000
 MAX_IMAGE_SIDE = 8192
+#: Vertical fields of view the renderer's float32 matrices represent, in degrees.
+MIN_YFOV_DEG, MAX_YFOV_DEG = 0.01, 179.9
+#: Largest coordinate magnitude and clip distance, in mesh units (float32 GL keeps them finite).
+MAX_COORD, MIN_ZNEAR, MAX_ZFAR = 1e9, 1e-9, 1e12
+GENERATORS = ("sphere", "hemisphere", "surface")
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,17 +134,17 @@ def make(position, forward, up=None, yfov=DEFAULT_YFOV_RAD, znear=None, zfar=Non
     ):
         raise CameraError(f"image size must be integers in [1, {MAX_IMAGE_SIDE}], got {width}x{height}", "width")
     yf = np.broadcast_to(np.asarray(yfov, dtype=np.float64), (n,)).copy()
-    if not np.all(np.isfinite(yf)) or np.any((yf <= 0) | (yf >= np.pi)):
-        raise CameraError("yfov must lie strictly between 0 and 180 degrees", "yfov")
+    if not np.all(np.isfinite(yf)) or np.any((yf < np.radians(MIN_YFOV_DEG)) | (yf > np.radians(MAX_YFOV_DEG))):
+        raise CameraError(f"must lie in [{MIN_YFOV_DEG:g}, {MAX_YFOV_DEG:g}] degrees", "yfov_deg")
     for name, a in (("position", pos), ("forward", fwd)):
-        if not np.isfinite(a).all():
-            raise CameraError(f"camera {name} has non-finite values", f"cameras.{name}")
+        if not np.isfinite(a).all() or np.abs(a).max() > MAX_COORD:
+            raise CameraError(f"needs finite values of magnitude at most {MAX_COORD:g}", f"cameras.{name}")
     norm = np.linalg.norm(fwd, axis=1, keepdims=True)
     if np.any(norm == 0):
         raise CameraError("a camera has a zero forward direction", "cameras.forward")
     fwd = fwd / norm
     u = _default_up(fwd) if up is None else np.atleast_2d(np.asarray(up, dtype=np.float64))
-    if u.shape != (n, 3) or not np.isfinite(u).all():
+    if u.shape != (n, 3) or not np.isfinite(u).all() or np.abs(u).max() > MAX_COORD:
         raise CameraError("up must be finite (V, 3)", "cameras.up")
     u = u - np.sum(u * fwd, axis=1, keepdims=True) * fwd
     un = np.linalg.norm(u, axis=1, keepdims=True)
@@ -144,8 +152,9 @@ def make(position, forward, up=None, yfov=DEFAULT_YFOV_RAD, znear=None, zfar=Non
         raise CameraError("a camera's up is parallel to its forward direction", "cameras.up")
     zn = np.broadcast_to(np.asarray(1e-2 if znear is None else znear, dtype=np.float64), (n,)).copy()
     zf = np.broadcast_to(np.asarray(1e3 if zfar is None else zfar, dtype=np.float64), (n,)).copy()
-    if not (np.isfinite(zn).all() and np.isfinite(zf).all()) or np.any(zn <= 0) or np.any(zf <= zn):
-        raise CameraError("need 0 < znear < zfar", "znear")
+    if not (np.isfinite(zn).all() and np.isfinite(zf).all()) or np.any(zn < MIN_ZNEAR) or np.any(zf <= zn) \
+            or np.any(zf > MAX_ZFAR):
+        raise CameraError(f"need {MIN_ZNEAR:g} <= znear < zfar <= {MAX_ZFAR:g} mesh units", "znear")
     return Cameras(*(frozen(a) for a in (pos, fwd, u / un, yf, zn, zf)), int(width), int(height))
 
 
@@ -176,20 +185,12 @@ def generate(spec: str, mesh: Mesh, width: int = DEFAULT_WIDTH, height: int = DE
     sampled faces (seed 0) and looks back at them; normals are flipped to point away from
     the mesh centre, since real meshes have unreliable winding.
     """
-    kind, _, count = spec.partition(":")
-    if kind not in ("sphere", "hemisphere", "surface"):
-        if Path(spec).suffix.lower() == ".json":
-            return load_json(spec)
-        raise CameraError(f"unknown camera spec {spec!r}; use sphere:N, hemisphere:N, surface:N or FILE.json")
-    try:
-        n = int(count)
-    except ValueError:
-        raise CameraError(f"camera count in {spec!r} must be an integer") from None
-    if not 1 <= n <= MAX_CAMERAS:
-        raise CameraError(f"camera count must be in [1, {MAX_CAMERAS}], got {n}")
+    if spec.partition(":")[0] not in GENERATORS and Path(spec).suffix.lower() == ".json":
+        return load_json(spec)
+    kind, n = parse_generator(spec)
+    if not MIN_YFOV_DEG <= yfov_deg <= MAX_YFOV_DEG:
+        raise CameraError(f"must lie in [{MIN_YFOV_DEG:g}, {MAX_YFOV_DEG:g}] degrees", "yfov_deg")
     yfov = np.radians(yfov_deg)
-    if not 0 < yfov < np.pi:
-        raise CameraError("yfov must lie strictly between 0 and 180 degrees", "yfov")
     center, radius = mesh.bounding_sphere
     radius = max(radius, 1e-9)
     if kind == "surface":
@@ -212,6 +213,26 @@ def generate(spec: str, mesh: Mesh, width: int = DEFAULT_WIDTH, height: int = DE
                 zfar=(dist + radius) * 1.01, width=width, height=height)
 
 
+_GENERATOR = re.compile(r"(sphere|hemisphere|surface):([0-9]{1,9})")
+
+
+def parse_generator(spec: str) -> tuple[str, int]:
+    """``sphere:N`` | ``hemisphere:N`` | ``surface:N`` -> (kind, N), N in [1, MAX_CAMERAS].
+
+    Raises
+    ------
+    CameraError
+        Anything else, a file name included.
+    """
+    match = _GENERATOR.fullmatch(spec) if isinstance(spec, str) else None
+    if match is None:
+        raise CameraError("expected sphere:N, hemisphere:N or surface:N (N a whole number)")
+    n = int(match.group(2))
+    if not 1 <= n <= MAX_CAMERAS:
+        raise CameraError(f"the camera count N must be in [1, {MAX_CAMERAS}], got {n}")
+    return match.group(1), n
+
+
 def load_json(path) -> Cameras:
     """Read user cameras (schema in docs/formats.md).
 
@@ -227,27 +248,82 @@ def load_json(path) -> Cameras:
 
 
 def from_dict(doc: dict) -> Cameras:
-    """Build cameras from the JSON schema of :func:`load_json`."""
+    """Build cameras from the JSON schema of :func:`load_json`.
+
+    Raises
+    ------
+    CameraError
+        ``field`` names the entry, e.g. ``cameras[3].znear``.
+    """
     if not isinstance(doc, dict) or not isinstance(doc.get("cameras"), list):
         raise CameraError('camera JSON must be an object with a "cameras" list')
     cams = doc["cameras"]
     if not cams:
         raise CameraError("the camera set is empty")
-    try:
-        pos = np.array([c["position"] for c in cams], dtype=np.float64)
-        fwd = np.array([
-            np.subtract(c["look_at"], c["position"]) if "look_at" in c else c["forward"] for c in cams
-        ], dtype=np.float64)
-        ups = [c.get("up") for c in cams]
-        up = None if all(u is None for u in ups) else np.array(
-            [u if u is not None else d for u, d in zip(ups, _default_up(fwd), strict=True)], dtype=np.float64)
-        yfov = np.radians([float(c.get("yfov_deg", doc.get("yfov_deg", DEFAULT_YFOV_DEG))) for c in cams])
-        znear = [float(c.get("znear", doc.get("znear", 1e-2))) for c in cams]
-        zfar = [float(c.get("zfar", doc.get("zfar", 1e3))) for c in cams]
-        width, height = int(doc.get("width", DEFAULT_WIDTH)), int(doc.get("height", DEFAULT_HEIGHT))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CameraError(f"bad camera entry: {exc!r}") from None
-    return make(pos, fwd, up, yfov, znear, zfar, width, height)
+    if len(cams) > MAX_CAMERAS:
+        raise CameraError(f"{len(cams)} cameras exceeds the limit of {MAX_CAMERAS}")
+    width, height = (_number(doc, key, default, key, integer=True, low=1, high=MAX_IMAGE_SIDE)
+                     for key, default in (("width", DEFAULT_WIDTH), ("height", DEFAULT_HEIGHT)))
+    top = {key: _number(doc, key, default, key, low=low, high=high) for key, default, low, high in (
+        ("yfov_deg", DEFAULT_YFOV_DEG, MIN_YFOV_DEG, MAX_YFOV_DEG), ("znear", 1e-2, MIN_ZNEAR, MAX_ZFAR),
+        ("zfar", 1e3, MIN_ZNEAR, MAX_ZFAR))}
+    pos, fwd, ups, yfov, znear, zfar = [], [], [], [], [], []
+    for i, c in enumerate(cams):
+        where = f"cameras[{i}]"
+        if not isinstance(c, dict):
+            raise CameraError("expected an object with position and look_at or forward", where)
+        p = _point(c, "position", where)
+        if "look_at" in c:
+            f = np.subtract(_point(c, "look_at", where), p)
+            if not np.any(f):
+                raise CameraError("look_at must differ from position", f"{where}.look_at")
+        else:
+            f = np.asarray(_point(c, "forward", where))
+            if not np.any(f):
+                raise CameraError("must not be zero", f"{where}.forward")
+        pos.append(p)
+        fwd.append(f)
+        ups.append(None if c.get("up") is None else _point(c, "up", where))
+        yfov.append(_number(c, "yfov_deg", top["yfov_deg"], f"{where}.yfov_deg", low=MIN_YFOV_DEG, high=MAX_YFOV_DEG))
+        znear.append(_number(c, "znear", top["znear"], f"{where}.znear", low=MIN_ZNEAR, high=MAX_ZFAR))
+        zfar.append(_number(c, "zfar", top["zfar"], f"{where}.zfar", low=MIN_ZNEAR, high=MAX_ZFAR))
+        if zfar[-1] <= znear[-1]:
+            raise CameraError(f"must exceed znear ({znear[-1]:g}), got {zfar[-1]:g}", f"{where}.zfar")
+    fwd = np.array(fwd, dtype=np.float64)
+    up = None if all(u is None for u in ups) else np.array(
+        [u if u is not None else d for u, d in zip(ups, _default_up(fwd), strict=True)], dtype=np.float64)
+    return make(pos, fwd, up, np.radians(yfov), znear, zfar, width, height)
+
+
+def _number(d: dict, key: str, default, field: str, integer: bool = False, low=-math.inf, high=math.inf):
+    """``d[key]`` (or ``default`` when absent) checked to be a number in [low, high]."""
+    v = d.get(key, default)
+    kind = numbers.Integral if integer else numbers.Real
+    if not (isinstance(v, kind) and not isinstance(v, bool) and math.isfinite(v) and low <= v <= high):
+        what = "an integer" if integer else "a number"
+        raise CameraError(f"expected {what} in [{low:g}, {high:g}], got {_shown(v)}", field)
+    return int(v) if integer else float(v)
+
+
+def _point(d: dict, key: str, where: str) -> list[float]:
+    """``d[key]`` checked to be three finite numbers of magnitude at most :data:`MAX_COORD`."""
+    v = d.get(key)
+    if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(
+            isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x) and abs(x) <= MAX_COORD
+            for x in v)):
+        what = "missing" if v is None else f"got {_shown(v)}"
+        raise CameraError(f"expected three finite numbers x, y, z within ±{MAX_COORD:g} ({what})", f"{where}.{key}")
+    return [float(x) for x in v]
+
+
+def _shown(v) -> str:
+    """A short, repr-free description of a bad value for messages."""
+    if isinstance(v, (list, tuple)):
+        return f"a list of {len(v)} values"
+    if isinstance(v, bool) or not isinstance(v, (numbers.Real, str)):
+        return f"a {type(v).__name__}" if not isinstance(v, bool) else "a boolean"
+    text = f"{v:g}" if isinstance(v, numbers.Real) else f'"{v[:20]}"'
+    return text if len(text) <= 24 else text[:24] + "..."
 
 
 def to_dict(cams: Cameras) -> dict:

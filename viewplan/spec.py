@@ -96,15 +96,16 @@ class JobSpec:
 
     def validate(self) -> None:
         """Check every field that needs no mesh; raise :class:`InvalidInputError` naming it."""
-        from .cameras import MAX_IMAGE_SIDE
+        from .cameras import MAX_COORD, MAX_IMAGE_SIDE, MAX_YFOV_DEG, MIN_YFOV_DEG
         from .planners.record import check_rcc
 
         for name in ("width", "height"):
             v = getattr(self, name)
             if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
                 raise InvalidInputError(f"must be an integer in [1, {MAX_IMAGE_SIDE}], got {v!r}", name)
-        if not (_is_real(self.yfov_deg) and 0 < self.yfov_deg < 180):
-            raise InvalidInputError(f"must lie strictly between 0 and 180, got {self.yfov_deg!r}", "yfov_deg")
+        if not (_is_real(self.yfov_deg) and MIN_YFOV_DEG <= self.yfov_deg <= MAX_YFOV_DEG):
+            raise InvalidInputError(f"must lie in [{MIN_YFOV_DEG:g}, {MAX_YFOV_DEG:g}] degrees, got {self.yfov_deg!r}",
+                                    "yfov_deg")
         self.settings()  # visibility, min_pixels, max_range, max_incidence_deg, min_resolution
         if self.jobs is not None and not (_is_int(self.jobs) and self.jobs >= 1):
             raise InvalidInputError(f"must be an integer >= 1 (unset: all cores), got {self.jobs!r}", "jobs")
@@ -126,7 +127,7 @@ class JobSpec:
         if not (_is_int(self.beam_width) and 1 <= self.beam_width <= 1024):
             raise InvalidInputError(f"must be an integer in [1, 1024], got {self.beam_width!r}", "beam_width")
         if not (_is_int(self.seed) and 0 <= self.seed < 2**63):
-            raise InvalidInputError(f"must be a non-negative integer, got {self.seed!r}", "seed")
+            raise InvalidInputError(f"must be an integer in [0, 2**63 - 1], got {self.seed!r}", "seed")
         if self.start not in STARTS:
             raise InvalidInputError(f"must be one of {', '.join(STARTS)}, got {self.start!r}", "start")
         if self.protocol not in PROTOCOLS:
@@ -137,15 +138,17 @@ class JobSpec:
                 point = tuple(float(x) for x in self.tour_start)
             except (TypeError, ValueError):
                 point = ()
-            if len(point) != 3 or not all(map(math.isfinite, point)):
-                raise InvalidInputError(f"must be three finite numbers x,y,z, got {self.tour_start!r}", "tour_start")
+            if len(point) != 3 or not all(math.isfinite(x) and abs(x) <= MAX_COORD for x in point):
+                raise InvalidInputError(f"must be three finite numbers x,y,z within ±{MAX_COORD:g} mesh units",
+                                        "tour_start")
             object.__setattr__(self, "tour_start", point)
-        if not _is_real(self.tour_margin):
-            raise InvalidInputError(f"must be a finite number of mesh units, got {self.tour_margin!r}", "tour_margin")
+        if not (_is_real(self.tour_margin) and abs(self.tour_margin) <= MAX_COORD):
+            raise InvalidInputError(f"must be a number of mesh units within ±{MAX_COORD:g}, got {self.tour_margin!r}",
+                                    "tour_margin")
         if self.max_flight_length is not None and not (_is_real(self.max_flight_length)
-                                                       and self.max_flight_length > 0):
-            raise InvalidInputError(f"must be a positive number of mesh units, got {self.max_flight_length!r}",
-                                    "max_flight_length")
+                                                       and 0 < self.max_flight_length <= MAX_COORD):
+            raise InvalidInputError(f"must be a positive number of mesh units, at most {MAX_COORD:g}, "
+                                    f"got {self.max_flight_length!r}", "max_flight_length")
 
     @property
     def wants_tour(self) -> bool:
