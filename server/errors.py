@@ -26,6 +26,12 @@ class FailedPrecondition(ServiceError):
     code = grpc.StatusCode.FAILED_PRECONDITION
 
 
+class Unavailable(ServiceError):
+    """The server is stopping: the client may retry once it is back."""
+
+    code = grpc.StatusCode.UNAVAILABLE
+
+
 class BadRequest(ServiceError):
     """Malformed requests that are not library input (upload framing, missing fields)."""
 

@@ -115,6 +115,7 @@ def stop(server, parts, grace: float = 10.0) -> None:
         parts["health"].set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
     parts["servicer"].changes.stop()  # open watch streams end now, not after the grace
     server.stop(grace=grace).wait()
+    parts["servicer"].parsers.close()
     parts["manager"].stop()
 
 

@@ -20,7 +20,7 @@ from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
 from . import convert, ingest
 from . import store as st
 from .config import ServerConfig
-from .errors import BadRequest, FailedPrecondition, NotFound, ResourceExhausted, ServiceError, mapped
+from .errors import BadRequest, FailedPrecondition, NotFound, ResourceExhausted, ServiceError, Unavailable, mapped
 
 CHUNK = 1 << 20  # 1 MiB, the most a chunk may carry either way
 WATCH_POLL_S = 0.3
@@ -86,11 +86,11 @@ class Changes(threading.Thread):
 
     def next(self, job_id: str, updated: float | None, timeout: float) -> Seen | None:
         """The job's summary once it differs from the one of time ``updated`` (or after ``timeout``:
-        the same one); None once the job is gone."""
+        the same one); None once the job is gone or the server stops."""
         with self._cond:
             self._cond.wait_for(lambda: self._halt.is_set() or (self._latest.get(job_id) or Seen(0, 0, 0)).updated
                                 != updated, timeout)
-            return self._latest.get(job_id)
+            return None if self._halt.is_set() else self._latest.get(job_id)
 
     def run(self) -> None:
         while not self._halt.wait(self._poll_s):
@@ -110,6 +110,10 @@ class Changes(threading.Thread):
                         self._latest[job_id] = _seen(row)
                 self._cond.notify_all()
 
+    @property
+    def stopped(self) -> bool:
+        return self._halt.is_set()
+
     def stop(self) -> None:
         self._halt.set()
         with self._cond:
@@ -127,6 +131,7 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
         self.uploads = Slots(config.max_uploads, "UploadMesh")
         self.changes = Changes(store)
         self.changes.start()
+        self.parsers = ingest.Parsers()
 
     @mapped
     def UploadMesh(self, request_iterator, context):
@@ -170,7 +175,7 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
             if known:
                 return pb.UploadMeshResponse(mesh_id=mesh_id, already_stored=True, faces=known["faces"],
                                              vertices=known["vertices"])
-            parsed = ingest.parse(tmp, arrays, Path(head.filename).name)  # in a child process: nothing stored
+            parsed = self.parsers.parse(tmp, arrays, Path(head.filename).name)  # in a child process: nothing stored
             if "error" in parsed:
                 raise InvalidInputError(parsed["error"], "chunk")
             if "internal" in parsed:
@@ -266,6 +271,8 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
             while context.is_active():
                 seen = self.changes.next(request.job_id, updated, timeout=1.0)
                 if seen is None:
+                    if self.changes.stopped:
+                        raise Unavailable("the server is stopping; watch again after it restarts")
                     raise NotFound(f"job_id: job {request.job_id!r} was deleted")
                 if seen.updated != updated:
                     updated = seen.updated

@@ -73,7 +73,8 @@ def finite_result(result: dict) -> dict:
 def run_job(data_dir: str, job_id: str) -> None:
     """Process entry point: run the job's spec through the pipeline, store the result."""
     _die_with_parent()
-    signal.pthread_sigmask(signal.SIG_BLOCK, GROUP_SIGNALS)  # already blocked when started by the Manager
+    for sig in GROUP_SIGNALS:  # blocked until here by the Manager; ignored, they stay so in every thread
+        signal.signal(sig, signal.SIG_IGN)
     from viewplan import pipeline
     from viewplan import visibility as vv
     from viewplan.errors import Cancelled, InvalidInputError
