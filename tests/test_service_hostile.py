@@ -229,7 +229,7 @@ def test_extreme_numbers_are_refused_by_request_path(server, mesh_file):
         assert "Error(" not in msg and "inf" not in msg.lower() and "nan" not in msg.lower(), msg
     stub = pb_grpc.ViewPlannerStub(grpc.insecure_channel(server.address))
     with pytest.raises(grpc.RpcError) as err:
-        stub.ListJobs(pb.ListJobsRequest(page_token="[" * 100_000))
+        stub.ListJobs(pb.ListJobsRequest(page_token=("[" * 100_000).encode().hex()))
     assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT and err.value.details().startswith("page_token:")
 
 
