@@ -1,8 +1,14 @@
-"""``viewplan bench-service``: health latency of a loaded server beside the same server idle.
+"""``viewplan bench-service``: health latency of a loaded server beside the same server idle, and
+the server's peak memory while clients create jobs on a large mesh.
 
-Load: ``--streams`` open WatchJob streams on a long job plus ``--clients`` clients that each plan a
-small mesh and wait for it (so they watch too). A prober checks health every 20 ms throughout.
-The server runs in this process on 127.0.0.1 (its jobs in worker processes).
+Load: ``--streams`` open WatchJob streams on a long job with an explicit list of ``--cameras``
+cameras (the amplification case: every reply about it could carry megabytes) plus ``--clients``
+clients that each plan a small mesh and wait for it (so they watch too). A prober checks health
+every 20 ms throughout. The server runs in this process on 127.0.0.1 (its jobs in worker processes).
+
+Memory (``--memory-faces F``): a server in a process of its own; one client uploads a generated
+mesh of about F faces, then 4 clients create jobs on it at once; its peak resident memory (VmHWM)
+is printed beside its memory before the upload.
 """
 
 from __future__ import annotations
@@ -66,7 +72,15 @@ def run(args) -> int:
             prober.join()
             with vcl.Client(address) as c:
                 mesh_id = c.upload_mesh(mesh)
-                long_job = c.create_job(mesh_id, method="td", episodes=10_000_000, time_limit=600, **SMALL)
+                a = np.linspace(0.0, 2.0 * np.pi, max(args.cameras, 1), endpoint=False)
+                cams = [{"position": [3.0 * np.cos(t), 3.0 * np.sin(t), 0.5], "look_at": [0.0, 0.0, 0.0]} for t in a]
+                t = time.perf_counter()
+                long_job = c.create_job(mesh_id, method="td", episodes=10_000_000, time_limit=600, width=32, height=24,
+                                        cameras=cams if args.cameras else "sphere:20")
+                create_s = time.perf_counter() - t
+                t = time.perf_counter()
+                c.status(long_job)
+                get_s = time.perf_counter() - t
             stub = pb_grpc.ViewPlannerStub(grpc.insecure_channel(address))
             streams = [stub.WatchJob(pb.WatchJobRequest(job_id=long_job)) for _ in range(args.streams)]
             opened = sum(1 for s in streams if next(s, None) is not None)
@@ -90,6 +104,13 @@ def run(args) -> int:
             seconds = time.perf_counter() - t
             stop_probe.set()
             prober.join()
+            with vcl.Client(address) as c:
+                t = time.perf_counter()
+                c.status(long_job)
+                get_loaded_s = time.perf_counter() - t
+                t = time.perf_counter()
+                c.list_jobs()
+                list_loaded_s = time.perf_counter() - t
             for s in streams:
                 s.cancel()
             with vcl.Client(address) as c:
@@ -98,9 +119,81 @@ def run(args) -> int:
         finally:
             stop(server, parts, grace=1.0)
     done = sum(s == "succeeded" for s in states)
-    print(f"server on {address}: {args.workers} job workers, {opened} WatchJob streams held open, "
-          f"{args.clients} clients planning")
+    print(f"server on {address}: {args.workers} job workers, {opened} WatchJob streams held open on a job of "
+          f"{args.cameras} listed cameras, {args.clients} clients planning")
+    print(f"that job: CreateJob {create_s:.2f} s, GetJob {1000 * get_s:.1f} ms idle, {1000 * get_loaded_s:.1f} ms "
+          f"loaded; ListJobs loaded {1000 * list_loaded_s:.1f} ms")
     print(f"health, idle (reference): {_latency(idle)}")
     print(f"health, loaded:           {_latency(loaded)}")
     print(f"jobs: {done} of {args.clients} succeeded in {seconds:.1f} s")
-    return 0 if done == args.clients else 1
+    ok = done == args.clients
+    if args.memory_faces:
+        ok = memory(args.memory_faces) and ok
+    return 0 if ok else 1
+
+
+def _grid(faces: int):
+    """A rough square terrain of about ``faces`` faces (two per grid cell), as a trimesh."""
+    import trimesh
+
+    n = max(2, int(np.sqrt(faces / 2)) + 1)
+    x, y = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    z = 0.05 * np.sin(17 * x) * np.cos(13 * y)
+    i = np.arange(n * n).reshape(n, n)[:-1, :-1].ravel()
+    quads = np.stack([i, i + 1, i + n + 1, i + n], axis=1)
+    tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    return trimesh.Trimesh(np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1), tris, process=False)
+
+
+def _vm_kb(pid: int, key: str) -> int:
+    with open(f"/proc/{pid}/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith(key))
+
+
+def memory(faces: int) -> bool:
+    """The memory case; True when every CreateJob was accepted."""
+    import re
+    import subprocess
+    import sys
+
+    import viewplan_client as vcl
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "grid.ply"
+        mesh = _grid(faces)
+        mesh.export(path)
+        del mesh
+        proc = subprocess.Popen([sys.executable, "-m", "viewplan_server", "--address", "127.0.0.1:0", "--data-dir",
+                                 str(Path(tmp) / "data"), "--max-mesh-mb", "1024"], stdout=subprocess.PIPE,
+                                text=True)
+        try:
+            address = re.search(r"listening on (\S+) ", proc.stdout.readline()).group(1)
+            before = _vm_kb(proc.pid, "VmRSS")
+            t = time.perf_counter()
+            with vcl.Client(address, timeout=600) as c:
+                mesh_id = c.upload_mesh(path)
+            upload_s = time.perf_counter() - t
+            ids: list = []
+
+            def create() -> None:
+                with vcl.Client(address) as c:
+                    ids.append(c.create_job(mesh_id, cameras="sphere:2000", width=640, height=480))
+
+            t = time.perf_counter()
+            threads = [threading.Thread(target=create) for _ in range(4)]
+            for th in threads:
+                th.start()
+            for th in threads:
+                th.join()
+            create_s = time.perf_counter() - t
+            peak = _vm_kb(proc.pid, "VmHWM")
+            with vcl.Client(address) as c:
+                for job in ids:
+                    c.cancel(job)
+        finally:
+            proc.terminate()
+            proc.wait(timeout=60)
+        size_mb = path.stat().st_size / 2**20
+    print(f"memory: a {faces}-face mesh ({size_mb:.0f} MB binary PLY) uploaded in {upload_s:.1f} s, 4 CreateJobs "
+          f"in {create_s:.2f} s; server resident {before / 1024:.0f} MB before, peak {peak / 1024:.0f} MB")
+    return len(ids) == 4

@@ -39,6 +39,9 @@ def register(subparsers) -> None:
     p.add_argument("--streams", type=int, default=200, help="WatchJob streams held open")
     p.add_argument("--clients", type=int, default=32, help="clients that each plan and wait")
     p.add_argument("--workers", type=int, default=2, help="job worker processes")
+    p.add_argument("--cameras", type=int, default=50_000, help="listed cameras of the watched job (0: sphere:20)")
+    p.add_argument("--memory-faces", type=int, default=0, metavar="F",
+                   help="also measure the server's peak memory while 4 clients create jobs on an F-face mesh")
     p.set_defaults(func=_bench)
 
 

@@ -143,7 +143,8 @@ class ViewPlannerServicer:
 
     def WatchJob(self, request, context):
         """Progress events until the job ends (job summaries, as ListJobs); the last one carries the final
-        figures. RESOURCE_EXHAUSTED when the server already holds its most open watch streams.
+        figures. RESOURCE_EXHAUSTED when the server already holds its most open watch streams;
+        UNAVAILABLE when the server stops (watch again once it is back).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
