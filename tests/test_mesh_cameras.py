@@ -93,7 +93,8 @@ def test_camera_json_round_trip_and_errors(tmp_path):
     back = vc.load_json(path)
     assert np.allclose(back.position, cams.position) and np.allclose(back.up, cams.up)
     assert vc.generate(str(path), vm.builtin("box")).hash == back.hash
-    for doc, match in (({"cameras": []}, "empty"), ({"cameras": [{"position": [0, 0, 1]}]}, "bad camera"),
+    for doc, match in (({"cameras": []}, "empty"),
+                       ({"cameras": [{"position": [0, 0, 1]}]}, r"cameras\[0\]\.forward: needs look_at or forward"),
                        ({"cameras": [{"position": [0, 0, 1], "forward": [0, 0, 0]}]}, "zero")):
         path.write_text(json.dumps(doc))
         with pytest.raises(CameraError, match=match):

@@ -138,7 +138,7 @@ def make(position, forward, up=None, yfov=DEFAULT_YFOV_RAD, znear=None, zfar=Non
         raise CameraError(f"must lie in [{MIN_YFOV_DEG:g}, {MAX_YFOV_DEG:g}] degrees", "yfov_deg")
     for name, a in (("position", pos), ("forward", fwd)):
         if not np.isfinite(a).all() or np.abs(a).max() > MAX_COORD:
-            raise CameraError(f"needs finite values of magnitude at most {MAX_COORD:g}", f"cameras.{name}")
+            raise CameraError(f"needs finite values of magnitude at most {_g(MAX_COORD)}", f"cameras.{name}")
     norm = np.linalg.norm(fwd, axis=1, keepdims=True)
     if np.any(norm == 0):
         raise CameraError("a camera has a zero forward direction", "cameras.forward")
@@ -154,7 +154,7 @@ def make(position, forward, up=None, yfov=DEFAULT_YFOV_RAD, znear=None, zfar=Non
     zf = np.broadcast_to(np.asarray(1e3 if zfar is None else zfar, dtype=np.float64), (n,)).copy()
     if not (np.isfinite(zn).all() and np.isfinite(zf).all()) or np.any(zn < MIN_ZNEAR) or np.any(zf <= zn) \
             or np.any(zf > MAX_ZFAR):
-        raise CameraError(f"need {MIN_ZNEAR:g} <= znear < zfar <= {MAX_ZFAR:g} mesh units", "znear")
+        raise CameraError(f"need {_g(MIN_ZNEAR)} <= znear < zfar <= {_g(MAX_ZFAR)} mesh units", "znear")
     return Cameras(*(frozen(a) for a in (pos, fwd, u / un, yf, zn, zf)), int(width), int(height))
 
 
@@ -277,6 +277,8 @@ def from_dict(doc: dict) -> Cameras:
             f = np.subtract(_point(c, "look_at", where), p)
             if not np.any(f):
                 raise CameraError("look_at must differ from position", f"{where}.look_at")
+        elif "forward" not in c:
+            raise CameraError("needs look_at or forward (three numbers)", f"{where}.forward")
         else:
             f = np.asarray(_point(c, "forward", where))
             if not np.any(f):
@@ -301,7 +303,7 @@ def _number(d: dict, key: str, default, field: str, integer: bool = False, low=-
     kind = numbers.Integral if integer else numbers.Real
     if not (isinstance(v, kind) and not isinstance(v, bool) and math.isfinite(v) and low <= v <= high):
         what = "an integer" if integer else "a number"
-        raise CameraError(f"expected {what} in [{low:g}, {high:g}], got {_shown(v)}", field)
+        raise CameraError(f"expected {what} in [{_g(low)}, {_g(high)}], got {_shown(v)}", field)
     return int(v) if integer else float(v)
 
 
@@ -311,9 +313,15 @@ def _point(d: dict, key: str, where: str) -> list[float]:
     if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(
             isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x) and abs(x) <= MAX_COORD
             for x in v)):
-        what = "missing" if v is None else f"got {_shown(v)}"
-        raise CameraError(f"expected three finite numbers x, y, z within ±{MAX_COORD:g} ({what})", f"{where}.{key}")
+        what = "missing" if v is None else "got values out of that range" if isinstance(v, (list, tuple)) and \
+            len(v) == 3 else f"got {_shown(v)}"
+        raise CameraError(f"expected three finite numbers x, y, z within ±{_g(MAX_COORD)} ({what})", f"{where}.{key}")
     return [float(x) for x in v]
+
+
+def _g(x: float) -> str:
+    """``1e9`` rather than Python's ``1e+09`` in messages."""
+    return re.sub(r"e\+?(-?)0*(\d)", r"e\1\2", f"{x:g}")
 
 
 def _shown(v) -> str:

@@ -139,15 +139,15 @@ class JobSpec:
             except (TypeError, ValueError):
                 point = ()
             if len(point) != 3 or not all(math.isfinite(x) and abs(x) <= MAX_COORD for x in point):
-                raise InvalidInputError(f"must be three finite numbers x,y,z within ±{MAX_COORD:g} mesh units",
+                raise InvalidInputError("must be three finite numbers x,y,z within ±1e9 mesh units",
                                         "tour_start")
             object.__setattr__(self, "tour_start", point)
         if not (_is_real(self.tour_margin) and abs(self.tour_margin) <= MAX_COORD):
-            raise InvalidInputError(f"must be a number of mesh units within ±{MAX_COORD:g}, got {self.tour_margin!r}",
+            raise InvalidInputError(f"must be a number of mesh units within ±1e9, got {self.tour_margin!r}",
                                     "tour_margin")
         if self.max_flight_length is not None and not (_is_real(self.max_flight_length)
                                                        and 0 < self.max_flight_length <= MAX_COORD):
-            raise InvalidInputError(f"must be a positive number of mesh units, at most {MAX_COORD:g}, "
+            raise InvalidInputError(f"must be a positive number of mesh units, at most 1e9, "
                                     f"got {self.max_flight_length!r}", "max_flight_length")
 
     @property
