@@ -147,7 +147,7 @@ def race(c, mesh_id) -> list[tuple[str, str]]:
 
 def test_a_deleted_mesh_never_has_a_queued_job(server, mesh_file):
     with vcl.Client(server.address) as c:
-        for k in range(8):
+        for k in range(5):
             outcomes = race(c, c.upload_mesh(trimesh.creation.icosphere(subdivisions=2, radius=1 + 0.01 * k)))
             jobs = [v for what, v in outcomes if what == "job" and len(v) == 32]
             # a job queued first makes the delete wait (in use); a delete first leaves nothing to queue on

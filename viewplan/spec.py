@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -165,8 +165,9 @@ class JobSpec:
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """JSON-able fields (``mesh`` and ``cameras`` must then be paths, specs or JSON documents)."""
-        d = asdict(self)
+        """JSON-able fields (``mesh`` and ``cameras`` must then be paths, specs or JSON documents); a
+        camera document is the spec's own, not a copy (it can hold 100,000 cameras)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
         if isinstance(d["mesh"], Path):
             d["mesh"] = str(d["mesh"])
         return d
