@@ -14,7 +14,7 @@ COPY pyproject.toml README.md ./
 COPY viewplan ./viewplan
 COPY server ./server
 COPY client ./client
-COPY cluster ./cluster
+COPY viewplan_ray ./viewplan_ray
 COPY proto ./proto
 COPY scripts ./scripts
 # the same install path as CI: scripts/setup.sh (apt step already satisfied above)

@@ -9,6 +9,8 @@ from viewplan.planners import best, coverage_of, exact
 
 from .helpers import brute_force, instance_from_quads, random_instance
 
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # time limits below are kept after compiling
+
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("rcc", [1.0, 0.9])

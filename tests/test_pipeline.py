@@ -62,7 +62,7 @@ def test_cli_flags_take_the_spec_defaults():
 
 
 def test_server_fills_unset_fields_with_the_spec_defaults():
-    from viewplan_client.v1 import viewplan_pb2 as pb
+    from viewplan_proto.v1 import viewplan_pb2 as pb
     from viewplan_server.convert import spec_from_proto, spec_to_proto
 
     job = spec_from_proto(pb.JobSpec(mesh_id="m"))
@@ -81,7 +81,8 @@ def test_server_fills_unset_fields_with_the_spec_defaults():
 
 def project_imports() -> dict[str, set[str]]:
     """module -> project modules it imports (anywhere in the file, function bodies included)."""
-    packages = {"viewplan": ROOT / "viewplan", "viewplan_server": ROOT / "server", "viewplan_client": ROOT / "client"}
+    packages = {"viewplan": ROOT / "viewplan", "viewplan_server": ROOT / "server" / "viewplan_server",
+                "viewplan_client": ROOT / "client" / "viewplan_client", "viewplan_ray": ROOT / "viewplan_ray"}
     modules = {}
     for pkg, folder in packages.items():
         for path in folder.rglob("*.py"):

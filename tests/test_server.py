@@ -21,8 +21,8 @@ from viewplan import mesh as vm
 from viewplan import methods
 from viewplan import visibility as vv
 from viewplan.coverage import Instance
-from viewplan_client.v1 import viewplan_pb2 as pb
-from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
+from viewplan_proto.v1 import viewplan_pb2 as pb
+from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
 
 class Server:

@@ -18,8 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import viewplan_client as vcl
-from viewplan_client.v1 import viewplan_pb2 as pb
-from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
+from viewplan_proto.v1 import viewplan_pb2 as pb
+from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
 from .test_server import SMALL, InProcess
 

@@ -10,8 +10,8 @@ import pytest
 import trimesh
 
 import viewplan_client as vcl
-from viewplan_client.v1 import viewplan_pb2 as pb
-from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
+from viewplan_proto.v1 import viewplan_pb2 as pb
+from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
 from .test_server import SMALL, InProcess, Server, raw_upload
 

@@ -223,36 +223,10 @@ def cmd_export(args) -> int:
         plan = json.loads(Path(args.plan).read_text())
     except (OSError, ValueError) as exc:
         raise InvalidInputError(f"cannot read a plan JSON from {args.plan}: {exc.__class__.__name__}", "plan") from None
-    files = export_with_options(plan, args)
+    files = export.write_with_options(plan, args)
     n = len(export.waypoints(plan, args.axes))
     print(f"{n} waypoints -> {', '.join(map(str, files))}")
     return 0
-
-
-def export_with_options(plan: dict, args) -> list:
-    """:func:`viewplan.export.write` with the flags of :func:`add_export_options`; the files written."""
-    from . import export
-
-    mesh = None
-    if args.mesh:
-        from . import mesh as vm
-
-        mesh = vm.load(args.mesh)
-    return export.write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit, mesh=mesh)
-
-
-def add_export_options(p: argparse.ArgumentParser) -> None:
-    """Flags of :func:`viewplan.export.write`, shared with ``viewplan-client export``."""
-    from .export import FORMATS
-
-    p.add_argument("--format", required=True, choices=FORMATS)
-    p.add_argument("--out", required=True, help="output file (mavlink: one file per flight)")
-    p.add_argument("--origin", default=None, help="lat,lon,alt of the mesh origin (degrees, degrees, metres AMSL); "
-                   "required by kml and mavlink")
-    p.add_argument("--axes", default="ENU", help="where the mesh's x, y, z point: one each of E/W, N/S, U/D "
-                   "(default: ENU; a Y-up glTF model: EUS)")
-    p.add_argument("--unit", type=float, default=1.0, help="metres per mesh unit (default: 1.0)")
-    p.add_argument("--mesh", default=None, help="mesh file to draw into the gltf export")
 
 
 def cmd_report(args) -> int:
@@ -272,6 +246,7 @@ def cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import export
     from .report.settings import FIG8_RCCS, REPORT_DEFAULTS, TABLE_METHODS
 
     parser = argparse.ArgumentParser(prog="viewplan", description="Rendering-based view planning (Kaba et al. 2017)")
@@ -312,7 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export", help="write a plan's waypoints as csv, json, kml, mavlink or gltf")
     p.add_argument("plan", help="a plan JSON (viewplan plan --json)")
-    add_export_options(p)
+    for flag, options in export.OPTIONS.items():
+        p.add_argument(flag, **options)
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("demo", help="plan a built-in mesh end to end and write pictures")

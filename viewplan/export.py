@@ -21,6 +21,18 @@ from .errors import InvalidInputError
 
 FORMATS = ("csv", "json", "kml", "mavlink", "gltf")
 GEO_FORMATS = ("kml", "mavlink")
+#: The command-line options of :func:`write`, flag -> argparse keywords: one table for ``viewplan
+#: export`` and ``viewplan-client export`` (read by :func:`write_with_options`).
+OPTIONS = {
+    "--format": {"required": True, "choices": FORMATS},
+    "--out": {"required": True, "help": "output file (mavlink: one file per flight)"},
+    "--origin": {"default": None, "help": "lat,lon,alt of the mesh origin (degrees, degrees, metres AMSL); "
+                 "required by kml and mavlink"},
+    "--axes": {"default": "ENU", "help": "where the mesh's x, y, z point: one each of E/W, N/S, U/D "
+               "(default: ENU; a Y-up glTF model: EUS)"},
+    "--unit": {"type": float, "default": 1.0, "help": "metres per mesh unit (default: 1.0)"},
+    "--mesh": {"default": None, "help": "mesh file to draw into the gltf export"},
+}
 _AXIS = {"E": (0, 1), "W": (0, -1), "N": (1, 1), "S": (1, -1), "U": (2, 1), "D": (2, -1)}
 # WGS84
 _A, _F = 6378137.0, 1 / 298.257223563
@@ -278,3 +290,13 @@ def _frustum(pose: dict, depth: float) -> np.ndarray:
     h = depth * math.tan(math.radians(pose.get("yfov_deg", 60.0)) / 2)
     corners = [p + depth * f + sx * h * 4 / 3 * r + sy * h * u for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
     return np.array([[p, c] for c in corners] + [[corners[i], corners[(i + 1) % 4]] for i in range(4)])
+
+
+def write_with_options(plan: dict, args) -> list:
+    """:func:`write` with the parsed flags of :data:`OPTIONS`; the files written."""
+    mesh = None
+    if args.mesh:
+        from . import mesh as vm
+
+        mesh = vm.load(args.mesh)
+    return write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit, mesh=mesh)

@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from viewplan.cli import add_export_options, export_with_options, point
+from viewplan import export  # waypoint files: numpy and the standard library, not the planner
 from viewplan.errors import InvalidInputError
 
 from .api import Client, ClientError
@@ -18,6 +18,14 @@ PLAN_FIELDS = ("method", "views", "lambdas", "coverage", "rcc", "n_views", "n_ca
                "gap", "found_by", "history")
 
 
+def _numbers(text: str) -> list[float]:
+    """``x,y,z`` -> floats; the server checks how many and their range."""
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
+
+
 #: Job options: flag -> (create_job keyword, type). Unset flags send nothing: the server's defaults apply.
 JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--width": ("width", int),
                "--height": ("height", int), "--yfov": ("yfov_deg", float), "--rcc": ("rcc", float),
@@ -25,7 +33,7 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
                "--min-pixels": ("min_pixels", int), "--visibility": ("visibility", str),
                "--max-range": ("max_range", float), "--max-incidence": ("max_incidence_deg", float),
                "--min-resolution": ("min_resolution", float), "--start": ("start", str),
-               "--protocol": ("protocol", str), "--tour-start": ("tour_start", point),
+               "--protocol": ("protocol", str), "--tour-start": ("tour_start", _numbers),
                "--tour-margin": ("tour_margin", float), "--max-flight-length": ("max_flight_length", float),
                "--beam-width": ("beam_width", int), "--views-per-face": ("views_per_face", int)}
 
@@ -61,7 +69,7 @@ def cmd_plan(c: Client, args) -> dict:
 def cmd_export(c: Client, args) -> dict:
     plan = c.result(args.job)
     try:
-        files = export_with_options(plan, args)
+        files = export.write_with_options(plan, args)
     except InvalidInputError as exc:
         raise ClientError("INVALID_ARGUMENT", str(exc)) from None
     return {"job_id": args.job, "files": [str(f) for f in files]}
@@ -92,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", parents=[common])
     q = sub.add_parser("export", parents=[common], help="write a finished job's waypoints to a file")
     q.add_argument("job")
-    add_export_options(q)
+    for flag, options in export.OPTIONS.items():
+        q.add_argument(flag, **options)
     sub.add_parser("health", parents=[common])
     return parser
 

@@ -1,4 +1,5 @@
-"""``viewplan serve --ray ADDRESS``: jobs run as Ray tasks instead of local worker processes.
+"""``viewplan serve --ray ADDRESS``: jobs run as Ray tasks instead of local worker processes. The
+server finds :class:`RayManager` through the entry point group ``viewplan_server.managers``.
 
 The job state stays in this server's SQLite database; a task gets the spec and the mesh, reports
 progress to a small board actor (whose answer carries the cancel flag, as the store's does for a
@@ -12,8 +13,8 @@ from __future__ import annotations
 import threading
 import time
 
-from . import store as st
-from .worker import CANCEL_GRACE_S, Reporter
+from viewplan_server import store as st
+from viewplan_server.worker import CANCEL_GRACE_S, Reporter
 
 
 class Board:
@@ -56,7 +57,7 @@ class RayManager(threading.Thread):
 
     def __init__(self, store: st.Store, address: str, workers: int):
         super().__init__(daemon=True, name="ray-job-manager")
-        from viewplan_ray import RayExecutor
+        from . import RayExecutor
 
         RayExecutor(address)  # joins the cluster, or fails fast with an error naming ``ray``
         import ray
@@ -98,8 +99,7 @@ class RayManager(threading.Thread):
 
     def _submit(self, job: dict) -> None:
         from viewplan.errors import InvalidInputError
-
-        from .convert import StoredJob
+        from viewplan_server.convert import StoredJob
 
         stored = StoredJob.from_dict(job["spec"])
         try:

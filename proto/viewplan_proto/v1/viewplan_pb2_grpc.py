@@ -3,7 +3,7 @@
 import grpc
 import warnings
 
-from viewplan_client.v1 import viewplan_pb2 as viewplan_dot_v1_dot_viewplan__pb2
+from viewplan_proto.v1 import viewplan_pb2 as viewplan_dot_v1_dot_viewplan__pb2
 
 GRPC_GENERATED_VERSION = '1.85.4'
 GRPC_VERSION = grpc.__version__

@@ -22,8 +22,8 @@ import grpc
 import numpy as np
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-from viewplan_client.v1 import viewplan_pb2 as pb
-from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
+from viewplan_proto.v1 import viewplan_pb2 as pb
+from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
 SMALL = {"cameras": "sphere:20", "width": 96, "height": 72}
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import grpc
 import numpy as np
 
-from .v1 import viewplan_pb2 as pb
-from .v1 import viewplan_pb2_grpc as pb_grpc
+from viewplan_proto.v1 import viewplan_pb2 as pb
+from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
 CHUNK = 1 << 20
 STATE_NAMES = {pb.JOB_STATE_QUEUED: "queued", pb.JOB_STATE_RUNNING: "running", pb.JOB_STATE_SUCCEEDED: "succeeded",

@@ -15,8 +15,8 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from viewplan_client.v1 import viewplan_pb2 as pb
-from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
+from viewplan_proto.v1 import viewplan_pb2 as pb
+from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
 from . import convert
 from .config import ServerConfig
@@ -70,7 +70,7 @@ def create_server(address: str = "127.0.0.1:0", config: ServerConfig | None = No
     :data:`UNARY_THREADS` more than they can take, for unary calls and health checks.
 
     ``config.ray`` (``host:port`` of a Ray head, or ``auto``) runs the jobs as tasks on that cluster
-    (:mod:`viewplan_server.ray_jobs`); the ``ray`` extra must be installed."""
+    (:mod:`viewplan_ray.jobs`); the ``ray`` extra must be installed."""
     config = config or ServerConfig()
     store = Store(config.data_dir)
     store.clear_uploads()
@@ -78,9 +78,7 @@ def create_server(address: str = "127.0.0.1:0", config: ServerConfig | None = No
         store.set_replies(job_id, convert.replies(convert.StoredJob.from_dict(spec)))
     recovered = store.recover()
     if config.ray:
-        from .ray_jobs import RayManager
-
-        manager = RayManager(store, config.ray, config.workers)
+        manager = _manager("ray")(store, config.ray, config.workers)
     else:
         manager = Manager(store, config.workers, config.max_job_seconds)
     interceptors = [TokenAuth(config.token)] if config.token else []
@@ -100,6 +98,17 @@ def create_server(address: str = "127.0.0.1:0", config: ServerConfig | None = No
         port = server.add_insecure_port(address)
     return server, port, {"store": store, "manager": manager, "servicer": servicer, "health": health_servicer,
                           "recovered": recovered}
+
+
+def _manager(name: str):
+    """A job manager other than local processes, from the entry point group ``viewplan_server.managers``
+    (``ray``: :class:`viewplan_ray.jobs.RayManager`, installed with the ``ray`` extra)."""
+    from importlib.metadata import entry_points
+
+    found = entry_points(group="viewplan_server.managers", name=name)
+    if not found:
+        raise ValueError(f"--{name}: needs the {name} extra (pip install 'viewplan[{name}]')")
+    return next(iter(found)).load()
 
 
 def start(server, parts) -> None:

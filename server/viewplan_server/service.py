@@ -14,8 +14,8 @@ from viewplan import cameras as vc
 from viewplan import mesh as vm
 from viewplan import pipeline
 from viewplan.errors import InvalidInputError
-from viewplan_client.v1 import viewplan_pb2 as pb
-from viewplan_client.v1 import viewplan_pb2_grpc as pb_grpc
+from viewplan_proto.v1 import viewplan_pb2 as pb
+from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
 from . import convert, ingest
 from . import store as st

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from viewplan import cameras as vc
 from viewplan.errors import CameraError, InvalidInputError
 from viewplan.spec import JobSpec
-from viewplan_client.v1 import viewplan_pb2 as pb
+from viewplan_proto.v1 import viewplan_pb2 as pb
 
 from .errors import BadRequest
 

@@ -1,0 +1,1 @@
+"""viewplan.v1 messages and the ViewPlanner service stubs."""
