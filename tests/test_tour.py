@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from viewplan import export
 from viewplan import tour as vt
+from viewplan import waypoints
 from viewplan.errors import InvalidInputError
 
 UNIT = vt.Sphere(np.zeros(3), 1.0)
@@ -166,7 +166,7 @@ def test_plan_tour_fields_and_bad_input():
 
 def test_geodetic_conversion_matches_the_local_radii():
     lat0 = 47.0
-    out = export.enu_to_geodetic(np.array([[0, 0, 0], [0, 1000, 0], [1000, 0, 0], [0, 0, 100]], float),
+    out = waypoints.enu_to_geodetic(np.array([[0, 0, 0], [0, 1000, 0], [1000, 0, 0], [0, 0, 100]], float),
                                  (lat0, 8.0, 400.0))
     a, e2 = 6378137.0, 6.69437999014e-3
     s = math.sin(math.radians(lat0))
@@ -181,15 +181,15 @@ def test_geodetic_conversion_matches_the_local_radii():
 def test_heading_and_pitch_follow_the_axes():
     plan = {"views": [0], "view_poses": [{"view": 0, "position": [0, -5, 5], "forward": [0, 0.6, -0.8],
                                           "up": [0, 0.8, 0.6]}], "object": {"center": [0, 0, 0], "radius": 1}}
-    wp = export.waypoints(plan, "ENU")[0]
+    wp = waypoints.waypoints(plan, "ENU")[0]
     assert wp["heading_deg"] == pytest.approx(0.0) and wp["pitch_deg"] == pytest.approx(-math.degrees(math.atan(4 / 3)))
     assert np.allclose(wp["target"], [0, -5 + 0.6 * 7, 5 - 0.8 * 7])  # the axis point nearest the centre
-    wp = export.waypoints(plan, "ENU".replace("N", "S"))[0]
+    wp = waypoints.waypoints(plan, "ENU".replace("N", "S"))[0]
     assert wp["heading_deg"] == pytest.approx(180.0)
-    assert export.waypoints(plan, "EUS")[0]["pitch_deg"] == pytest.approx(math.degrees(math.atan(0.6 / 0.8)))
+    assert waypoints.waypoints(plan, "EUS")[0]["pitch_deg"] == pytest.approx(math.degrees(math.atan(0.6 / 0.8)))
     for bad in ("ENN", "XYZ", "EN"):
         with pytest.raises(InvalidInputError) as err:
-            export.axes_matrix(bad)
+            waypoints.axes_matrix(bad)
         assert err.value.field == "axes"
 
 
@@ -228,11 +228,11 @@ def run_export(tmp, fmt, *extra):
 
 def test_export_csv_and_json_carry_every_waypoint_in_order(planned):
     tmp, plan = planned
-    wps = export.waypoints(plan)
+    wps = waypoints.waypoints(plan)
     r, out = run_export(tmp, "csv", "--origin", "47.0,8.0,400")
     assert r.returncode == 0, r.stderr
     rows = list(csv.DictReader(out.open()))
-    assert len(rows) == len(wps) and list(rows[0])[:12] == list(export.CSV_COLUMNS) and "lat" in rows[0]
+    assert len(rows) == len(wps) and list(rows[0])[:12] == list(waypoints.CSV_COLUMNS) and "lat" in rows[0]
     view_rows = [int(x["view"]) for x in rows if x["kind"] == "view"]
     assert view_rows == plan["order"]
     assert [float(rows[0][k]) for k in "xyz"] == plan["tour_start"]
@@ -279,9 +279,9 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
         assert all(len(it) == 12 for it in items)
         assert [int(it[0]) for it in items] == list(range(len(items))) and items[0][1] == "1"
         cmds = [int(it[3]) for it in items]
-        views = [i for i, c in enumerate(cmds) if c == export.IMAGE_START_CAPTURE]
-        assert len(views) == len(flight["views"]) and cmds[-1] == export.NAV_RTL
-        assert all(cmds[i - 2] == export.NAV_WAYPOINT and cmds[i - 1] == export.GIMBAL_PITCHYAW for i in views)
+        views = [i for i, c in enumerate(cmds) if c == waypoints.IMAGE_START_CAPTURE]
+        assert len(views) == len(flight["views"]) and cmds[-1] == waypoints.NAV_RTL
+        assert all(cmds[i - 2] == waypoints.NAV_WAYPOINT and cmds[i - 1] == waypoints.GIMBAL_PITCHYAW for i in views)
         captured += [len(views)]
         lat, lon = float(items[0][8]), float(items[0][9])
         assert abs(lat - 47) < 0.01 and abs(lon - 8) < 0.01
@@ -301,6 +301,6 @@ def test_export_gltf_draws_the_tour_and_the_frusta(planned):
     meshes = {m["name"]: m for m in doc["meshes"]}
     assert meshes["tour"]["primitives"][0]["mode"] == 1  # LINES
     segments = doc["accessors"][meshes["tour"]["primitives"][0]["attributes"]["POSITION"]]["count"] // 2
-    wps = export.waypoints(plan)
+    wps = waypoints.waypoints(plan)
     assert segments == sum(a["flight"] == b["flight"] for a, b in itertools.pairwise(wps))
     assert sum(name.startswith("view ") for name in meshes) == plan["n_views"]

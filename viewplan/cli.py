@@ -137,11 +137,9 @@ def cmd_visibility(args) -> int:
 def cmd_plan(args) -> int:
     result = run_spec(spec_from_args(args, mesh=args.input))
     if args.picture:
-        from .report import pictures
+        from . import draw
 
-        vis = result.visibility
-        pictures.coverage_render(vis.mesh, vis.seen(), vis.cameras, result.plan.views, args.picture,
-                                 tour=result.tour.to_dict() if result.tour else None)
+        draw(result, args.picture)
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
@@ -217,14 +215,14 @@ def cmd_demo(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from . import export
+    from . import waypoints
 
     try:
         plan = json.loads(Path(args.plan).read_text())
     except (OSError, ValueError) as exc:
         raise InvalidInputError(f"cannot read a plan JSON from {args.plan}: {exc.__class__.__name__}", "plan") from None
-    files = export.write_with_options(plan, args)
-    n = len(export.waypoints(plan, args.axes))
+    files = waypoints.write_with_options(plan, args)
+    n = len(waypoints.waypoints(plan, args.axes))
     print(f"{n} waypoints -> {', '.join(map(str, files))}")
     return 0
 
@@ -246,7 +244,7 @@ def cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import export
+    from . import waypoints
     from .report.settings import FIG8_RCCS, REPORT_DEFAULTS, TABLE_METHODS
 
     parser = argparse.ArgumentParser(prog="viewplan", description="Rendering-based view planning (Kaba et al. 2017)")
@@ -287,7 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export", help="write a plan's waypoints as csv, json, kml, mavlink or gltf")
     p.add_argument("plan", help="a plan JSON (viewplan plan --json)")
-    for flag, options in export.OPTIONS.items():
+    for flag, options in waypoints.OPTIONS.items():
         p.add_argument(flag, **options)
     p.set_defaults(func=cmd_export)
 

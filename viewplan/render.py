@@ -42,6 +42,10 @@ def pixel_counts(raw_ids: np.ndarray, n_faces: int) -> np.ndarray:
     return np.bincount(raw_ids.ravel(), minlength=n_faces + 1)[1:]
 
 
+#: True once this process has made a GL context: its driver may keep threads that a fork would not copy.
+CONTEXT_MADE = False
+
+
 class IdRenderer:
     """Render face-ID images of one mesh from many cameras, reusing one context and upload.
 
@@ -66,6 +70,8 @@ class IdRenderer:
 
         self._gl, self._read_pixels = GL, glReadPixels
         self.mesh, self.width, self.height = mesh, width, height
+        global CONTEXT_MADE
+        CONTEXT_MADE = True
         try:
             self._offscreen = pyrender.OffscreenRenderer(width, height)
         except Exception as exc:

@@ -181,6 +181,18 @@ class JobSpec:
         return cls(**d)
 
 
+def _document_fields(cls) -> None:
+    """Append every field's help, unit and default to the class docstring, so ``help(JobSpec)`` shows them."""
+    lines = ["", "Parameters", "----------"]
+    for f in fields(cls):
+        unit = f"; unit: {f.metadata['unit']}" if f.metadata.get("unit") else ""
+        lines += [f"{f.name} : default {f.default!r}{unit}", f"    {f.metadata['help']}"]
+    cls.__doc__ = cls.__doc__.rstrip() + "\n" + "\n".join(f"    {line}" if line else "" for line in lines) + "\n"
+
+
+_document_fields(JobSpec)
+
+
 def spec_from_args(args, **fixed) -> JobSpec:
     """The spec of a parsed command line (an ``argparse.Namespace``): every spec field it has, plus ``fixed``."""
     values = {f.name: getattr(args, f.name) for f in fields(JobSpec) if hasattr(args, f.name)}

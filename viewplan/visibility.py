@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -208,13 +209,27 @@ def _worker_chunk(start: int, stop: int):
     return _render_rows(_WORKER["mesh"], _WORKER["cameras"], _WORKER["settings"], start, stop)
 
 
+def start_method() -> str:
+    """How render processes start: ``fork`` where it is safe, so that a script without an
+    ``if __name__ == "__main__":`` guard renders in parallel (``spawn`` runs the script again in every
+    process); ``spawn`` once this process runs other threads or has made a GL context, which a fork
+    would copy half-made."""
+    import threading
+
+    from . import render
+
+    if sys.platform.startswith("linux") and threading.active_count() == 1 and not render.CONTEXT_MADE:
+        return "fork"
+    return "spawn"
+
+
 def _render_parallel(mesh, cameras, settings, jobs, progress):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     n = len(cameras)
     bounds = _chunks(n, max(8, -(-n // (4 * jobs))))  # a few chunks per process, so the last ones balance
-    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init,
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context(start_method()), initializer=_worker_init,
                              initargs=(mesh, cameras, settings)) as pool:
         futures = {pool.submit(_worker_chunk, a, b): k for k, (a, b) in enumerate(bounds)}
         try:

@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from viewplan import export  # waypoint files: numpy and the standard library, not the planner
+from viewplan import waypoints  # waypoint files: numpy and the standard library, not the planner
 from viewplan.errors import InvalidInputError
 
 from .api import Client, ClientError
@@ -69,7 +69,7 @@ def cmd_plan(c: Client, args) -> dict:
 def cmd_export(c: Client, args) -> dict:
     plan = c.result(args.job)
     try:
-        files = export.write_with_options(plan, args)
+        files = waypoints.write_with_options(plan, args)
     except InvalidInputError as exc:
         raise ClientError("INVALID_ARGUMENT", str(exc)) from None
     return {"job_id": args.job, "files": [str(f) for f in files]}
@@ -100,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", parents=[common])
     q = sub.add_parser("export", parents=[common], help="write a finished job's waypoints to a file")
     q.add_argument("job")
-    for flag, options in export.OPTIONS.items():
+    for flag, options in waypoints.OPTIONS.items():
         q.add_argument(flag, **options)
     sub.add_parser("health", parents=[common])
     return parser
