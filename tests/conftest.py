@@ -5,6 +5,16 @@ import pytest
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")  # before anything imports OpenGL
 
 
+@pytest.fixture(scope="module")
+def mesh_file(tmp_path_factory):
+    """An ASCII PLY icosphere of 1,280 faces."""
+    import trimesh
+
+    path = tmp_path_factory.mktemp("m") / "ico.ply"
+    trimesh.creation.icosphere(subdivisions=3).export(path, encoding="ascii")
+    return path
+
+
 @pytest.fixture(scope="session")
 def compiled_kernels():
     """The planners' numba kernels compiled (or loaded from numba's cache) before a test that keeps a

@@ -5,19 +5,21 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import pytest
 import trimesh
 
 import viewplan_client as vcl
 
-from .test_server import InProcess
+from .serving import InProcess
 
 NODE_DIR = Path(__file__).resolve().parent.parent / "examples" / "node"
+pytestmark = [pytest.mark.node, pytest.mark.skipif(
+    not (shutil.which("node") and (NODE_DIR / "node_modules" / "@grpc" / "grpc-js").is_dir()),
+    reason="needs Node.js and examples/node's packages (scripts/setup.sh --dev)")]
 
 
 def test_node_client_plans_like_the_python_client(tmp_path):
     node = shutil.which("node")
-    assert node, "nodejs is part of the dev setup (scripts/setup.sh --dev)"
-    assert (NODE_DIR / "node_modules" / "@grpc" / "grpc-js").is_dir(), "run npm ci in examples/node"
     mesh = tmp_path / "ico.ply"
     trimesh.creation.icosphere(subdivisions=3).export(mesh)
     s = InProcess(tmp_path / "data", workers=1)

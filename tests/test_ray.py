@@ -1,6 +1,7 @@
-"""Issue #15 on a real Ray cluster: a head and a second worker node on 127.0.0.1 (CPU only), started
+"""On a real Ray cluster: a head and a second worker node on 127.0.0.1 (CPU only), started
 and stopped by their process ids. Sharded rendering, batches, a killed worker, the service backend."""
 
+import importlib.util
 import json
 import os
 import signal
@@ -19,8 +20,11 @@ from viewplan import visibility as vv
 from viewplan.spec import JobSpec
 from viewplan_ray import local_cluster
 
-from .test_server import SMALL as SERVER_SMALL
-from .test_server import Server
+from .serving import SMALL as SERVER_SMALL
+from .serving import Server
+
+pytestmark = [pytest.mark.ray, pytest.mark.skipif(importlib.util.find_spec("ray") is None,
+                                                  reason="the ray extra is not installed (pip install -e '.[ray]')")]
 
 SMALL = ["--cameras", "sphere:24", "--width", "64", "--height", "48"]
 
@@ -71,6 +75,7 @@ def test_the_cluster_listens_on_loopback_only(cluster):
     assert all(addr in LOOPBACK for addr, _ in opened), sorted(opened)
 
 
+@pytest.mark.slow
 def test_sharded_visibility_equals_the_local_matrix(cluster, tmp_path):
     address, _ = cluster
     mesh = tmp_path / "ball.ply"
@@ -120,6 +125,7 @@ def test_a_batch_gives_the_one_by_one_plans_even_when_a_worker_is_killed(cluster
             assert plan["views"] == pipeline.run(spec).plan.views
 
 
+@pytest.mark.slow
 def test_the_service_on_ray_runs_cancels_and_recovers_jobs(cluster, tmp_path):
     address, _ = cluster
     mesh = tmp_path / "ico.ply"
@@ -154,6 +160,7 @@ def test_the_service_on_ray_runs_cancels_and_recovers_jobs(cluster, tmp_path):
         s.stop()
 
 
+@pytest.mark.slow
 def test_a_report_on_ray_equals_the_local_report(cluster, tmp_path):
     address, _ = cluster
     meshes = tmp_path / "meshes"

@@ -8,6 +8,7 @@ import trimesh
 from viewplan.cli import main
 
 
+@pytest.mark.slow
 def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
     monkeypatch.setenv("VIEWPLAN_CACHE_DIR", str(tmp_path / "cache"))
     meshes = tmp_path / "meshes"

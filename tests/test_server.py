@@ -24,41 +24,7 @@ from viewplan.coverage import Instance
 from viewplan_proto.v1 import viewplan_pb2 as pb
 from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
-
-class Server:
-    def __init__(self, data_dir, *extra):
-        self.proc = subprocess.Popen([sys.executable, "-m", "viewplan_server", "--address", "127.0.0.1:0",
-                                      "--data-dir", str(data_dir), *extra],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        line = self.proc.stdout.readline()
-        match = re.search(r"listening on (127\.0\.0\.1:\d+)", line)
-        assert match, line
-        self.address = match.group(1)
-        self.first_line = line
-
-    def stop(self, sig=signal.SIGTERM):
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            self.proc.wait(timeout=30)
-
-
-class InProcess:
-    """The server built by ``create_server`` on 127.0.0.1:0 in this process (its jobs still run in
-    worker processes); subprocess servers remain for kill -9 and SIGTERM."""
-
-    def __init__(self, data_dir, **options):
-        from viewplan_server.config import ServerConfig
-        from viewplan_server.main import create_server, start
-
-        self.server, port, self.parts = create_server("127.0.0.1:0", ServerConfig(data_dir=str(data_dir), **options))
-        assert port > 0
-        self.address = f"127.0.0.1:{port}"
-        start(self.server, self.parts)
-
-    def stop(self):
-        from viewplan_server.main import stop
-
-        stop(self.server, self.parts, grace=1.0)
+from .serving import SMALL, InProcess, Server, raw_upload
 
 
 @pytest.fixture
@@ -66,16 +32,6 @@ def server(tmp_path):
     s = InProcess(tmp_path / "data", workers=2)
     yield s
     s.stop()
-
-
-@pytest.fixture(scope="module")
-def mesh_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("m") / "ico.ply"
-    trimesh.creation.icosphere(subdivisions=3).export(path, encoding="ascii")
-    return path
-
-
-SMALL = dict(cameras="sphere:20", width=96, height=72)
 
 
 def test_upload_in_chunks_job_to_completion_matches_the_library(server, mesh_file):
@@ -110,6 +66,7 @@ def test_the_service_takes_every_visibility_setting(server, mesh_file):
     assert res["views"] == methods.plan(Instance(mesh, vis.seen()), "greedy", 1.0).views
 
 
+@pytest.mark.slow
 def test_eight_concurrent_clients(server, mesh_file):
     results, errors = {}, []
 
@@ -146,13 +103,6 @@ def test_cancel_stops_a_long_training_job(server, mesh_file):
         assert c.status(job)["state"] == "cancelled" and time.time() - t < 3
         with pytest.raises(vcl.FailedPrecondition):
             c.result(job)
-
-
-def raw_upload(address, data, filename, sha=None, size=None):
-    stub = pb_grpc.ViewPlannerStub(__import__("grpc").insecure_channel(address))
-    head = pb.MeshHeader(filename=filename, total_size=len(data) if size is None else size,
-                         sha256=sha or hashlib.sha256(data).hexdigest())
-    return stub.UploadMesh(iter([pb.UploadMeshRequest(header=head), pb.UploadMeshRequest(chunk=data)]))
 
 
 def test_bad_input_gets_invalid_argument_and_the_server_stays_healthy(server, mesh_file, tmp_path):
@@ -195,6 +145,7 @@ def test_bad_input_gets_invalid_argument_and_the_server_stays_healthy(server, me
         assert c.wait(c.create_job(mesh_id, **SMALL))["state"] == "succeeded"
 
 
+@pytest.mark.slow
 def test_kill_9_then_restart_loses_nothing(tmp_path, mesh_file):
     data = tmp_path / "data"
     s = Server(data, "--workers", "1")

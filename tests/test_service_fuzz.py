@@ -21,7 +21,7 @@ import viewplan_client as vcl
 from viewplan_proto.v1 import viewplan_pb2 as pb
 from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
-from .test_server import SMALL, InProcess
+from .serving import SMALL, InProcess
 
 #: What any RPC may answer with; WatchJob and GetResult may also outlast the client's deadline.
 DOCUMENTED = {grpc.StatusCode.OK, grpc.StatusCode.INVALID_ARGUMENT, grpc.StatusCode.NOT_FOUND,

@@ -1,4 +1,4 @@
-"""Issue #14 against a real server on a loopback port: streams cannot starve health, lists page and
+"""Against a real server on a loopback port: streams cannot starve health, lists page and
 delete, text meshes in any 8-bit encoding, jobs end, tiny RCCs, graceful restarts, clean errors."""
 
 import signal
@@ -13,14 +13,7 @@ import viewplan_client as vcl
 from viewplan_proto.v1 import viewplan_pb2 as pb
 from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
-from .test_server import SMALL, InProcess, Server, raw_upload
-
-
-@pytest.fixture(scope="module")
-def mesh_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("m") / "ico.ply"
-    trimesh.creation.icosphere(subdivisions=3).export(path, encoding="ascii")
-    return path
+from .serving import SMALL, InProcess, Server, raw_upload
 
 
 def health_ms(address, n=20) -> list[float]:
@@ -56,6 +49,7 @@ def test_open_watch_streams_cannot_starve_health_or_unary_calls(tmp_path, mesh_f
         s.stop()
 
 
+@pytest.mark.slow
 def test_list_pages_summaries_and_deletes(tmp_path, mesh_file):
     s = InProcess(tmp_path / "data", workers=1)
     try:
@@ -186,6 +180,7 @@ def test_bearer_scheme_is_case_insensitive(tmp_path):
         s.stop()
 
 
+@pytest.mark.slow
 def test_a_restarted_training_goes_on_from_its_checkpoint(tmp_path, mesh_file):
     data = tmp_path / "data"
     s = Server(data)

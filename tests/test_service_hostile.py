@@ -20,14 +20,7 @@ import viewplan_client as vcl
 from viewplan_proto.v1 import viewplan_pb2 as pb
 from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
-from .test_server import SMALL, InProcess, Server, raw_upload
-
-
-@pytest.fixture(scope="module")
-def mesh_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("m") / "ico.ply"
-    trimesh.creation.icosphere(subdivisions=3).export(path, encoding="ascii")
-    return path
+from .serving import SMALL, InProcess, Server, raw_upload
 
 
 @pytest.fixture

@@ -33,6 +33,7 @@ def seen_sets(mesh, cams, settings):
     return [set(vis.pixels.indices[vis.pixels.indptr[i]:vis.pixels.indptr[i + 1]].tolist()) for i in range(len(cams))]
 
 
+@pytest.mark.slow
 def test_greedy_plans_do_not_depend_on_the_tessellation():
     coarse, fine = blob(0), blob(2)
     assert fine.n_faces == 16 * coarse.n_faces

@@ -38,7 +38,8 @@ class Parsers:
         """Parse ``src`` into ``dst``; returns the child's JSON line as a dict (``internal`` set when
         the child died without one)."""
         with self._lock:
-            proc, self._spare = self._spare or self._start(), self._start()
+            spare = self._spare if self._spare is not None and self._spare.poll() is None else self._start()
+            proc, self._spare = spare, self._start()
         try:
             out, _ = proc.communicate(json.dumps([str(src), str(dst), label]) + "\n", timeout=TIMEOUT_S)
         except subprocess.TimeoutExpired:
@@ -59,7 +60,12 @@ class Parsers:
 
 
 def main() -> int:
+    import signal
+
     import trimesh  # noqa: F401 -- imported before the request comes, so an upload waits only for the parse
+
+    for sig in (signal.SIGINT, signal.SIGTERM):  # the server ends its parsers itself, as its workers
+        signal.signal(sig, signal.SIG_IGN)
 
     from viewplan import mesh as vm
     from viewplan.errors import MeshError

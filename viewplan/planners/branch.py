@@ -50,8 +50,8 @@ FOUND, NONE, STOPPED = 1, 0, -1
 #: Subgradient steps of the Lagrangian bound (:func:`_lagrange`, below RCC 1) at a node with m
 #: views to go, by m (none at m < 3, where pairs are priced exactly, or past the end)...
 LAG_STEPS = np.array([0, 0, 0, 5, 12, 12, 12, 12, 12], dtype=np.int64)
-#: ... and after each child searched, with that child excluded (from the last iterate: restarting
-#: from the best one made the search 3x slower on turbine_rotor, 6 views at RCC 0.99).
+#: ... and after each child searched, with that child excluded, from the last iterate rather than
+#: the best one (docs/planning.md has the measurements).
 LAG_RESTEPS = 3
 #: Polyak's steps aim this share of the total below the need; the direction keeps LAG_BETA of the
 #: last one (2-4x fewer steps than plain subgradients); a bound prunes only when below the need by
@@ -155,7 +155,7 @@ def _ratio_order(vc_indptr, vc_indices, cv_indptr, cv_indices, w, n_views):
     and on the shared meshes at RCC 0.99 lists 2-4x more views than this order at the root.
     An indexed heap: a class's key only falls (as its views get listed), so it only moves up."""
     n_rows = len(w)
-    # views of each class not yet listed (a slice difference: np.diff costs numba ~3 s to compile)
+    # views of each class not yet listed (a slice difference: np.diff is slow for numba to compile)
     fresh = (cv_indptr[1:] - cv_indptr[:-1]).astype(np.float64)
     key = fresh / w
     heap = np.arange(n_rows)
@@ -326,7 +326,7 @@ class Search:
         try:
             p, out = self.p, np.full(self.k, -1, dtype=np.int64)
             # at RCC 1 fractions of views cover every class: the LP prunes next to nothing there
-            # (ycb_mustard_bottle, 5 views: 25.2 s with its bound, 8.5 s without)
+            # (docs/planning.md)
             steps = LAG_STEPS if self.thr < p.weights.sum() else LAG_STEPS[:0]
             status = _search(self.k, self.thr, int(p.weights.sum()), p.vc_indptr, p.vc_indices, p.cv_indptr,
                              p.cv_indices, p.weights, p.gain0, p.overlap, p.bits, p.merged, p.by_ratio, p.span,

@@ -277,7 +277,7 @@ def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: 
     lp_bound = float(h.getInfo().objective_function_value) if solved else _dual_bound(h, lp, a)
     if lp_only or deadline - time.perf_counter() < t_lp:
         # the MIP solves that LP again at its root, where HiGHS heeds neither its time limit nor the
-        # interrupt (it ran 13 s past the deadline on turbine_blade): the LP's bound is the answer
+        # interrupt (docs/planning.md): the LP's bound is the answer
         return ExactResult([], False, max(1, int(np.ceil(lp_bound - 1e-6))), lp_bound, red.stats)
 
     # y_r may stay continuous for one view per face (y_r <= sum x, an integer); not for k, where
