@@ -3,6 +3,7 @@
 import csv
 
 import numpy as np
+import pytest
 import trimesh
 
 from viewplan.cli import main
