@@ -102,7 +102,8 @@ def test_at_full_cover_a_sliver_face_is_not_skipped():
     vertices = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [5, 0, 0], [5 + 1e-6, 0, 0], [5, 1e-6, 0]], float)
     m = vm.from_arrays(vertices, np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]]))
     inst = coverage.Instance(m, sp.csr_matrix(np.array([[1, 1, 0], [0, 0, 1]], bool)))
-    assert meets(coverage_of(inst, [0]), 1.0)  # the float test's slack would let one view do
+    assert not meets(coverage_of(inst, [0]), 1.0)  # RCC 1 counts faces: no slack lets the sliver go
+    assert meets(coverage_of(inst, [0]), 0.99)
     problem = branch.prepare(inst)
     assert branch.search(problem, 1, 1.0, float("inf")) == (branch.NONE, [])
     assert branch.search(problem, 2, 1.0, float("inf")) == (branch.FOUND, [0, 1])

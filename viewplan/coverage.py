@@ -50,6 +50,20 @@ def area(mesh: Mesh, covered: np.ndarray) -> float:
     return float(mesh.face_areas[covered & ~mesh.degenerate].sum())
 
 
+#: The largest float below 1: the relative coverage of any cover that leaves a coverable face out.
+BELOW_ONE = float(np.nextafter(1.0, 0.0))
+
+
+def relative(instance: Instance, covered_area: float, n_covered: int) -> float:
+    """A(X) / A(U) for a cover of ``n_covered`` coverable faces and area ``covered_area``: exactly 1.0
+    when every coverable face is covered and below 1 whenever one is not, however the areas round
+    (a sliver face of a million-face mesh is less than float64's rounding of their sum)."""
+    if n_covered >= instance.n_coverable:
+        return 1.0
+    total = instance.coverable_area
+    return min(covered_area / total, BELOW_ONE) if total > 0 else BELOW_ONE
+
+
 def boundary_length(mesh: Mesh, covered: np.ndarray) -> float:
     """L(X): total length of bd(X)."""
     return float(mesh.edge_lengths[boundary_edges(mesh, covered)].sum())
@@ -117,6 +131,11 @@ class Instance:
     @cached_property
     def coverable_area(self) -> float:
         return area(self.mesh, self.coverable)
+
+    @cached_property
+    def n_coverable(self) -> int:
+        """|U|: the faces some candidate sees (never a degenerate one)."""
+        return int(self.coverable.sum())
 
     @cached_property
     def seen_csc(self) -> sp.csc_matrix:
@@ -216,12 +235,13 @@ class Instance:
 @dataclass(frozen=True, eq=False)
 class Snapshot:
     """What :meth:`CoverState.snapshot` keeps: (ceil(F / 8),) uint8 covered bits, A, L, the
-    chosen views, and the (V,) overlap, gain and boundary-change arrays."""
+    chosen views, the number of covered faces, and the (V,) overlap, gain and boundary-change arrays."""
 
     covered_bits: np.ndarray
     area: float
     length: float
     chosen: tuple
+    n_covered: int
     overlap: np.ndarray
     gain: np.ndarray
     delta_length: np.ndarray
@@ -244,6 +264,7 @@ class CoverState:
         self.covered = np.zeros(mesh.n_faces, dtype=bool)
         self.area = 0.0
         self.length = 0.0
+        self.n_covered = 0
         self.chosen: list[int] = []
         self.overlap = np.zeros(instance.n_views, dtype=np.int64)
         start = instance.initial
@@ -255,6 +276,7 @@ class CoverState:
         """An independent copy."""
         out = object.__new__(CoverState)
         out.instance, out.area, out.length, out.chosen = self.instance, self.area, self.length, list(self.chosen)
+        out.n_covered = self.n_covered
         for name in self._ARRAYS:
             setattr(out, name, getattr(self, name).copy())
         out._edge_mark = self._edge_mark  # all-zero scratch between calls
@@ -266,13 +288,13 @@ class CoverState:
         """A compact copy to come back to with :meth:`load`: the covered set as bits and the
         per-candidate arrays, F / 8 + 24 V bytes (nothing per edge is stored: the kernel reads
         an edge's covered count off its faces)."""
-        return Snapshot(np.packbits(self.covered), self.area, self.length, tuple(self.chosen), self.overlap.copy(),
-                        self.gain.copy(), self.delta_length.copy())
+        return Snapshot(np.packbits(self.covered), self.area, self.length, tuple(self.chosen), self.n_covered,
+                        self.overlap.copy(), self.gain.copy(), self.delta_length.copy())
 
     def load(self, snap: Snapshot) -> None:
         """Become the cover state ``snap`` was taken of (of this instance), in place: restoring on a
         cache miss allocates no arrays and no scratch."""
-        self.area, self.length, self.chosen = snap.area, snap.length, list(snap.chosen)
+        self.area, self.length, self.chosen, self.n_covered = snap.area, snap.length, list(snap.chosen), snap.n_covered
         self.covered[:] = np.unpackbits(snap.covered_bits, count=len(self.covered)).view(bool)
         self.overlap[:], self.gain[:], self.delta_length[:] = snap.overlap, snap.gain, snap.delta_length
 
@@ -283,8 +305,8 @@ class CoverState:
 
     @property
     def coverage(self) -> float:
-        """A(X) / A(U): the relative coverage used by the RCC."""
-        return self.area / self.instance.coverable_area if self.instance.coverable_area > 0 else 1.0
+        """A(X) / A(U): the relative coverage used by the RCC (:func:`relative`)."""
+        return relative(self.instance, self.area, self.n_covered)
 
     def eligible(self) -> tuple[np.ndarray, bool]:
         """Candidates NBV may take (Alg. 1): they add area and overlap X (any, while X is empty).
@@ -315,6 +337,7 @@ class CoverState:
         self.chosen.append(int(view))
         if len(new) == 0:
             return new
+        self.n_covered += len(new)
         self.area += float(mesh.face_areas[new].sum())
         fv_indptr, fv_views = inst.face_views
         ef_indptr, ef_faces = inst.edge_faces

@@ -165,6 +165,8 @@ def serve(address: str = "127.0.0.1:50051", config: ServerConfig | None = None) 
     while not done.wait(0.5):  # a signal taken by another thread only wakes a main thread that polls
         pass
     stop(server, parts)
+    for sig in (signal.SIGTERM, signal.SIGINT):  # a late second signal must not kill the exiting interpreter,
+        signal.signal(sig, signal.SIG_IGN)       # which puts back the default handlers as it ends
     print("viewplan serve: stopped", flush=True)
     return 0
 

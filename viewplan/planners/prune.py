@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..coverage import Instance, requirement
+from ..coverage import Instance, relative, requirement
 from .record import meets
 
 
@@ -24,7 +24,7 @@ def coverage_of(instance: Instance, views, k: int = 1) -> float:
 def coverage_from_counts(instance: Instance, counts: np.ndarray, need: np.ndarray) -> float:
     """The same from (F,) counts of the views seeing each face and (F,) requirements."""
     done = (counts >= need) & (need > 0)
-    return float(instance.mesh.face_areas[done].sum()) / instance.coverable_area
+    return relative(instance, float(instance.mesh.face_areas[done].sum()), int(done.sum()))
 
 
 def prune(instance: Instance, views: list[int], rcc: float, k: int = 1) -> list[int]:

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 
-#: Relative slack on the RCC test, so float summation order never decides completeness.
+#: Relative slack on the RCC test below 1, so float summation order never decides it.
 RCC_TOLERANCE = 1e-9
 
 
@@ -25,7 +25,10 @@ def check_rcc(rcc: float) -> float:
 
 def meets(coverage: float, rcc: float) -> bool:
     """Whether a cover meets the RCC; nothing covered never does, so a plan has at least one view
-    however small the RCC."""
+    however small the RCC. RCC 1 takes every coverable face: ``coverage`` is exactly 1.0 then and
+    only then (:func:`viewplan.coverage.relative`), so no slack lets a sliver face go."""
+    if rcc >= 1.0:
+        return coverage >= 1.0
     return coverage > 0 and coverage >= rcc - RCC_TOLERANCE
 
 

@@ -17,7 +17,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from ..coverage import Instance, Snapshot
+from ..coverage import Instance, Snapshot, relative
 from ..planners import greedy
 from ..planners.record import meets
 
@@ -47,7 +47,7 @@ class Transitions:
                  state_bytes: int = STATE_BYTES):
         self.instance, self.lambdas = instance, lambdas
         self._next: dict[State, list] = {}  # state -> (view, successor) per action (None until computed)
-        self._area: dict[State, float] = {}  # state -> covered area A(s)
+        self._area: dict[State, tuple[float, int]] = {}  # state -> covered area A(s) and covered faces
         self._parent: dict[State, tuple[State, int]] = {}  # how a state was first reached
         self._snapshots: OrderedDict[State, Snapshot] = OrderedDict()
         self._snapshot_bytes, self._budget = 0, snapshot_bytes
@@ -57,12 +57,13 @@ class Transitions:
         self._live_key: State = ()
         self._lock = threading.Lock()  # one live cover state per instance, whoever trains on it
 
-    def area(self, s: State) -> float:
+    def cover(self, s: State) -> tuple[float, int]:
+        """(A(s), faces covered by s)."""
         a = self._area.get(s)
         if a is None:
             with self._lock:
                 self._goto(s)
-                a = self._area[s] = self._live.area
+                a = self._area[s] = (self._live.area, self._live.n_covered)
         return a
 
     def transition(self, s: State, action: int) -> tuple[tuple[int, State], bool]:
@@ -77,7 +78,7 @@ class Transitions:
                 live = self._live
                 view = greedy.nbv(live, self.lambdas[action])[0]
                 succ = tuple(sorted(s + (view,)))
-                self._area.setdefault(succ, live.area + live.gain[view])
+                self._area.setdefault(succ, (live.area + live.gain[view], live.n_covered + int(live.fresh[view])))
                 self._parent.setdefault(succ, (s, view))
                 nxt[action] = (view, succ)
                 self._state_bytes += 8 * len(succ) + 550  # the tuple and its entries in the three maps
@@ -152,8 +153,7 @@ class ViewPlanningEnv:
         self.hits = self.misses = 0
 
     def terminal(self, s: State) -> bool:
-        u = self.instance.coverable_area
-        return meets(self.memo.area(s) / u if u > 0 else 1.0, self.rcc)
+        return meets(relative(self.instance, *self.memo.cover(s)), self.rcc)
 
     def view(self, s: State, action: int) -> int:
         """The view NBV(Λ[action]) adds to ``s`` (memoised)."""
