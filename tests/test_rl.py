@@ -164,3 +164,21 @@ def test_sparse_trace_equals_the_dense_trace():
             dense[:] = 0
         assert np.allclose(e.dense(), dense)
     assert not np.array_equal(net.theta, theta0)
+
+
+@pytest.mark.parametrize("method, explores", [("watkins-q", 10), ("sarsa", 0)])
+def test_each_agent_explores_by_its_default_schedule(method, explores):
+    """Section 5: Watkins-Q explores (ε-greedy) in the first half of its episodes, SARSA never (TD
+    takes the best successor, Alg. 3, and has no ε): an exploring step draws a random number, so
+    the random state after each episode tells."""
+    inst = random_instance(3, views=14)
+
+    def states(explore_episodes):
+        agent = planning.make_agent(inst, method, 1.0, Config(episodes=20, seed=1, explore_episodes=explore_episodes))
+        out = []
+        agent.train(20, callback=lambda a: out.append(a.rng.bit_generator.state["state"]["state"]))
+        return out
+
+    default = states(None)
+    assert default == states(explores)
+    assert default != states(explores + 1)
