@@ -290,17 +290,22 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
 
 def test_export_gltf_draws_the_tour_and_the_frusta(planned):
     tmp, plan = planned
-    r, out = run_export(tmp, "gltf")
+    r, out = run_export(tmp, "gltf")  # out.gltf: glTF JSON with embedded buffers
     assert r.returncode == 0, r.stderr
-    blob = out.read_bytes()
+    doc = json.loads(out.read_text())
+    assert doc["asset"]["version"] == "2.0" and all(b["uri"].startswith("data:") for b in doc["buffers"])
+    r, _ = run_export(tmp, "gltf", "--out", str(tmp / "out.glb"))
+    assert r.returncode == 0, r.stderr
+    blob = (tmp / "out.glb").read_bytes()
     magic, version, _ = struct.unpack("<4sII", blob[:12])
     assert magic == b"glTF" and version == 2
     n, kind = struct.unpack("<I4s", blob[12:20])
-    assert kind == b"JSON"
-    doc = json.loads(blob[20:20 + n])
+    assert kind == b"JSON" and json.loads(blob[20:20 + n])["meshes"] == doc["meshes"]
     meshes = {m["name"]: m for m in doc["meshes"]}
     assert meshes["tour"]["primitives"][0]["mode"] == 1  # LINES
     segments = doc["accessors"][meshes["tour"]["primitives"][0]["attributes"]["POSITION"]]["count"] // 2
     wps = waypoints.waypoints(plan)
     assert segments == sum(a["flight"] == b["flight"] for a, b in itertools.pairwise(wps))
     assert sum(name.startswith("view ") for name in meshes) == plan["n_views"]
+    for path in (out, tmp / "out.glb"):  # both open in a third-party reader
+        assert len(trimesh.load(path).geometry) == len(meshes)

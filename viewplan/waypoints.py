@@ -279,7 +279,10 @@ def _gltf(plan, wps, geo, out, mesh=None, **_) -> list[Path]:
     radius = float(plan.get("object", {}).get("radius", 1.0))
     for pose in plan["view_poses"]:
         scene.add_geometry(trimesh.load_path(_frustum(pose, 0.15 * radius)), geom_name=f"view {pose['view']}")
-    out.write_bytes(scene.export(file_type="glb"))
+    if out.suffix.lower() == ".gltf":  # glTF JSON, its buffers embedded as data URIs: one self-contained file
+        out.write_bytes(trimesh.exchange.gltf.export_gltf(scene, embed_buffers=True)["model.gltf"])
+    else:
+        out.write_bytes(scene.export(file_type="glb"))
     return [out]
 
 
