@@ -1,6 +1,7 @@
 """Hostile clients against a real server on a loopback port: no file read for a client, bounded
 work per request, no job lost to a signal or a race, finite replies, messages without internals."""
 
+import contextlib
 import json
 import os
 import re
@@ -104,7 +105,8 @@ def test_signals_to_the_process_group_requeue_running_jobs(tmp_path, mesh_file, 
         next(watch)
         os.killpg(proc.pid, first)
         time.sleep(0.3)
-        os.killpg(proc.pid, second)  # a second Ctrl-C while stopping
+        with contextlib.suppress(ProcessLookupError):  # a second Ctrl-C while stopping (unless it is done)
+            os.killpg(proc.pid, second)
         assert proc.wait(timeout=30) == 0
         watch.cancel()
     s = Server(data)

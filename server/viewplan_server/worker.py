@@ -9,6 +9,7 @@ import multiprocessing as mp
 import signal
 import threading
 import time
+from multiprocessing import resource_tracker
 
 from . import store as st
 
@@ -115,7 +116,9 @@ class Manager(threading.Thread):
         self.wake = threading.Event()
 
     def run(self) -> None:
-        signal.pthread_sigmask(signal.SIG_BLOCK, GROUP_SIGNALS)  # inherited by the workers this thread starts
+        # the workers this thread starts inherit its blocked signals. multiprocessing unblocks SIGINT and
+        # SIGTERM in the thread that first launches its resource tracker, so that is launched first.
+        resource_tracker.ensure_running()
         while not self._halt.is_set():
             self._reap()
             while len(self._running) < self.workers and not self._halt.is_set():
@@ -123,6 +126,7 @@ class Manager(threading.Thread):
                 if job is None:
                     break
                 proc = self._ctx.Process(target=run_job, args=(str(self.store.root), job["id"]), daemon=True)
+                signal.pthread_sigmask(signal.SIG_BLOCK, GROUP_SIGNALS)
                 proc.start()
                 self._running[job["id"]] = (proc, time.monotonic(), None)
             self.wake.wait(0.2)
