@@ -8,24 +8,24 @@ from viewplan import coverage as cov
 from viewplan import mesh as vm
 
 
-def strip(n_quads: int) -> vm.Mesh:
-    """A 1 x n strip of unit quads, two equal triangles each, faces ordered left to right."""
-    verts = [[x, y, 0.0] for x in range(n_quads + 1) for y in (0, 1)]
-    faces = []
-    for q in range(n_quads):
-        a, b, c, d = 2 * q, 2 * q + 2, 2 * q + 3, 2 * q + 1
-        faces += [[a, b, c], [a, c, d]]
-    return vm.from_arrays(verts, faces, name="strip")
+def strip(n_quads: int, widths=None) -> vm.Mesh:
+    """A 1-high strip of quads (unit width, or ``widths``), two triangles each, faces ordered left to right."""
+    x = np.concatenate([[0.0], np.cumsum(np.ones(n_quads) if widths is None else widths)])
+    verts = np.stack([np.repeat(x, 2), np.tile([0.0, 1.0], n_quads + 1), np.zeros(2 * (n_quads + 1))], axis=1)
+    a = 2 * np.arange(n_quads)
+    faces = np.stack([np.stack([a, a + 2, a + 3], axis=1), np.stack([a, a + 3, a + 1], axis=1)], axis=1)
+    return vm.from_arrays(verts, faces.reshape(-1, 3), name="strip")
 
 
-def instance_from_quads(n_quads: int, views: list[list[int]]) -> cov.Instance:
-    """Views given as lists of quad indices on a strip."""
-    m = strip(n_quads)
-    seen = np.zeros((len(views), m.n_faces), bool)
-    for v, quads in enumerate(views):
-        for q in quads:
-            seen[v, [2 * q, 2 * q + 1]] = True
-    return cov.Instance(m, sp.csr_matrix(seen))
+def instance_from_quads(n_quads: int, views, widths=None) -> cov.Instance:
+    """Views given as iterables of quad indices on a strip (:func:`strip`)."""
+    m = strip(n_quads, widths)
+    quads = [np.asarray(list(q), dtype=np.int64) for q in views]
+    rows = np.concatenate([np.full(2 * len(q), v) for v, q in enumerate(quads)] + [np.zeros(0, np.int64)])
+    cols = np.concatenate([np.stack([2 * q, 2 * q + 1], axis=1).ravel() for q in quads] + [np.zeros(0, np.int64)])
+    seen = sp.csr_matrix((np.ones(len(rows), bool), (rows, cols)), shape=(len(quads), m.n_faces))
+    seen.sum_duplicates()
+    return cov.Instance(m, seen)
 
 
 def random_instance(seed: int, views: int = 10) -> cov.Instance:

@@ -3,36 +3,17 @@ the areas round; a sliver face no float slack may skip, on a small strip and on 
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from viewplan import coverage as cov
-from viewplan import mesh as vm
 from viewplan import methods
 from viewplan.planners import coverage_of, meets
 
-
-def strip_of(widths) -> vm.Mesh:
-    """A 1-high strip of quads of the given widths, two triangles each, left to right."""
-    x = np.concatenate([[0.0], np.cumsum(widths)])
-    n = len(widths)
-    verts = np.stack([np.repeat(x, 2), np.tile([0.0, 1.0], n + 1), np.zeros(2 * (n + 1))], axis=1)
-    a = 2 * np.arange(n)
-    faces = np.concatenate([np.stack([a, a + 2, a + 3], axis=1), np.stack([a, a + 3, a + 1], axis=1)])
-    order = np.argsort(np.concatenate([2 * np.arange(n), 2 * np.arange(n) + 1]), kind="stable")
-    return vm.from_arrays(verts, faces[order], name="strip")
+from .helpers import instance_from_quads
 
 
 def instance(widths, views) -> cov.Instance:
-    """Views as (first quad, last quad) ranges, both included."""
-    m = strip_of(widths)
-    rows, cols = [], []
-    for v, (a, b) in enumerate(views):
-        quads = np.arange(a, b + 1)
-        cols.append(np.sort(np.concatenate([2 * quads, 2 * quads + 1])))
-        rows.append(np.full(2 * len(quads), v))
-    data = np.ones(sum(len(c) for c in cols), bool)
-    return cov.Instance(m, sp.csr_matrix((data, (np.concatenate(rows), np.concatenate(cols))),
-                                         shape=(len(views), m.n_faces)))
+    """Views as (first quad, last quad) ranges, both included, on a strip of quads of the given widths."""
+    return instance_from_quads(len(widths), [range(a, b + 1) for a, b in views], widths)
 
 
 def test_a_sliver_face_is_covered_at_rcc_1_by_every_method():
@@ -40,7 +21,7 @@ def test_a_sliver_face_is_covered_at_rcc_1_by_every_method():
     inst = instance(widths, [(0, 18), (19, 19), (10, 18)])
     assert coverage_of(inst, [0]) < 1.0 and not meets(coverage_of(inst, [0]), 1.0)
     assert coverage_of(inst, [0, 1]) == 1.0 and meets(coverage_of(inst, [0, 1]), 1.0)
-    assert meets(coverage_of(inst, [0]), 0.999)  # below RCC 1 the area decides, as before
+    assert meets(coverage_of(inst, [0]), 0.999)  # below RCC 1 the area decides, within its slack
     for method in ("greedy", "alternating", "textbook-greedy", "multistart-greedy", "exact", "best"):
         p = methods.plan(inst, method, 1.0, time_limit=30)
         assert sorted(p.views) == [0, 1] and p.coverage == 1.0, (method, p.views, p.coverage)

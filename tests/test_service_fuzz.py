@@ -27,7 +27,7 @@ from .serving import SMALL, InProcess
 DOCUMENTED = {grpc.StatusCode.OK, grpc.StatusCode.INVALID_ARGUMENT, grpc.StatusCode.NOT_FOUND,
               grpc.StatusCode.FAILED_PRECONDITION, grpc.StatusCode.RESOURCE_EXHAUSTED}
 STREAMING_EXTRA = {grpc.StatusCode.DEADLINE_EXCEEDED}
-EXAMPLES, UPLOADS = 80, 15  # per RPC, and upload streams (each valid one is parsed: ~0.3 s)
+EXAMPLES, UPLOADS = 80, 15  # per RPC, and upload streams (fewer: each valid one is parsed in a child process)
 
 KNOWN: dict = {}  # ids of the stored mesh and a finished job, filled by the fixture
 

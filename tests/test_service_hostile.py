@@ -73,7 +73,7 @@ def test_many_watchers_of_a_huge_job_cost_the_server_no_work(tmp_path, mesh_file
             streams = [stub.WatchJob(pb.WatchJobRequest(job_id=big)) for _ in range(40)]
             assert all(next(st).job.n_cameras == 50_000 for st in streams)
             before = resource.getrusage(resource.RUSAGE_SELF)
-            time.sleep(3.0)  # old servers re-read and re-parsed the 50,000-camera spec ~400 times here
+            time.sleep(3.0)  # ~400 watch polls: none may re-read or re-parse the 50,000-camera spec
             listed = stub.ListJobs(pb.ListJobsRequest())
             full = stub.GetJob(pb.GetJobRequest(job_id=big))
             after = resource.getrusage(resource.RUSAGE_SELF)

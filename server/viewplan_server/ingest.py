@@ -19,7 +19,7 @@ import sys
 import threading
 from pathlib import Path
 
-#: Seconds a parse may take before the upload is refused (a 76 MB PLY takes about 10).
+#: Seconds a parse may take before the upload is refused (docs/benchmarks.md times a 72 MB PLY).
 TIMEOUT_S = 300.0
 
 
