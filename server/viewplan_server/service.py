@@ -150,8 +150,7 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
         if head.total_size > limit:
             raise ResourceExhausted(f"header.total_size: {head.total_size} bytes exceeds the limit of {limit}")
         if self.store.stored_bytes() + head.total_size > self.config.max_store_bytes:
-            raise ResourceExhausted(f"the stored meshes would exceed this server's {self.config.max_store_mb:g} MiB; "
-                                    "delete meshes (DeleteMesh) or ask its operator")
+            raise self._store_full()
         tmp = self.store.root / "uploads" / f"{os.getpid()}-{time.monotonic_ns()}{suffix}"
         arrays = tmp.with_suffix(".npz")
         digest, size = hashlib.sha256(), 0
@@ -186,12 +185,15 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
                                        parsed["arrays_size"], self.config.max_store_bytes):
                 self.store.mesh_path(mesh_id, head.filename).unlink(missing_ok=True)
                 self.store.arrays_path(mesh_id).unlink(missing_ok=True)
-                raise ResourceExhausted(f"the stored meshes would exceed this server's "
-                                        f"{self.config.max_store_mb:g} MiB; delete meshes (DeleteMesh) first")
+                raise self._store_full()
             return pb.UploadMeshResponse(mesh_id=mesh_id, faces=parsed["faces"], vertices=parsed["vertices"])
         finally:
             tmp.unlink(missing_ok=True)
             arrays.unlink(missing_ok=True)
+
+    def _store_full(self) -> ResourceExhausted:
+        return ResourceExhausted(f"the stored meshes would exceed this server's {self.config.max_store_mb:g} MiB; "
+                                 "delete meshes (DeleteMesh) or ask its operator")
 
     @mapped
     def CreateJob(self, request, context):
@@ -221,15 +223,16 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
         self.manager.wake.set()
         return convert.job_to_proto(row)
 
-    def _job(self, job_id: str) -> dict:
-        job = self.store.reply_row(job_id)
+    def _job(self, job_id: str, summary: bool = True) -> dict:
+        """The job's reply row; a summary (no explicit camera list) unless the reply carries the whole spec."""
+        job = self.store.reply_row(job_id, summary)
         if job is None:
             raise NotFound(f"job_id: no job {job_id!r}")
         return job
 
     @mapped
     def GetJob(self, request, context):
-        return convert.job_to_proto(self._job(request.job_id))
+        return convert.job_to_proto(self._job(request.job_id, summary=False))
 
     @mapped
     def ListJobs(self, request, context):

@@ -119,8 +119,7 @@ class Store:
     def stored_bytes(self) -> int:
         """Bytes the stored meshes hold on disk: uploaded files and their arrays."""
         with self._connect() as db:
-            (total,) = db.execute("SELECT COALESCE(SUM(size + arrays_size), 0) FROM meshes").fetchone()
-        return int(total)
+            return _stored_bytes(db)
 
     def add_mesh(self, mesh_id: str, filename: str, size: int, faces: int, vertices: int, arrays_size: int,
                  max_bytes: int | None = None) -> bool:
@@ -130,8 +129,7 @@ class Store:
             db.execute("BEGIN IMMEDIATE")
             if max_bytes is not None and db.execute("SELECT 1 FROM meshes WHERE id = ?", (mesh_id,)).fetchone() \
                     is None:
-                (used,) = db.execute("SELECT COALESCE(SUM(size + arrays_size), 0) FROM meshes").fetchone()
-                if used + size + arrays_size > max_bytes:
+                if _stored_bytes(db) + size + arrays_size > max_bytes:
                     db.execute("ROLLBACK")
                     return False
             db.execute("INSERT OR IGNORE INTO meshes (id, filename, size, faces, vertices, created, arrays_size) "
@@ -363,6 +361,11 @@ class Store:
 
     def result(self, job_id: str) -> dict:
         return json.loads(self.result_path(job_id).read_text())
+
+
+def _stored_bytes(db: sqlite3.Connection) -> int:
+    (total,) = db.execute("SELECT COALESCE(SUM(size + arrays_size), 0) FROM meshes").fetchone()
+    return int(total)
 
 
 def write_arrays(mesh, path: Path) -> int:
