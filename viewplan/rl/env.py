@@ -47,7 +47,7 @@ class Transitions:
                  state_bytes: int = STATE_BYTES):
         self.instance, self.lambdas = instance, lambdas
         self._next: dict[State, list] = {}  # state -> (view, successor) per action (None until computed)
-        self._area: dict[State, tuple[float, int]] = {}  # state -> covered area A(s) and covered faces
+        self._cover: dict[State, tuple[float, int]] = {}  # state -> covered area A(s) and covered faces
         self._parent: dict[State, tuple[State, int]] = {}  # how a state was first reached
         self._snapshots: OrderedDict[State, Snapshot] = OrderedDict()
         self._snapshot_bytes, self._budget = 0, snapshot_bytes
@@ -59,11 +59,11 @@ class Transitions:
 
     def cover(self, s: State) -> tuple[float, int]:
         """(A(s), faces covered by s)."""
-        a = self._area.get(s)
+        a = self._cover.get(s)
         if a is None:
             with self._lock:
                 self._goto(s)
-                a = self._area[s] = (self._live.area, self._live.n_covered)
+                a = self._cover[s] = (self._live.area, self._live.n_covered)
         return a
 
     def transition(self, s: State, action: int) -> tuple[tuple[int, State], bool]:
@@ -78,7 +78,7 @@ class Transitions:
                 live = self._live
                 view = greedy.nbv(live, self.lambdas[action])[0]
                 succ = tuple(sorted(s + (view,)))
-                self._area.setdefault(succ, (live.area + live.gain[view], live.n_covered + int(live.fresh[view])))
+                self._cover.setdefault(succ, (live.area + live.gain[view], live.n_covered + int(live.fresh[view])))
                 self._parent.setdefault(succ, (s, view))
                 nxt[action] = (view, succ)
                 self._state_bytes += 8 * len(succ) + 550  # the tuple and its entries in the three maps
@@ -90,7 +90,7 @@ class Transitions:
         """Drop every memoised transition. Snapshots stay (their own budget bounds them); a state
         without a recorded path is then rebuilt from its snapshot or from empty."""
         self._next.clear()
-        self._area.clear()
+        self._cover.clear()
         self._parent.clear()
         self._state_bytes = 0
         self.forgotten += 1
