@@ -23,7 +23,7 @@ from viewplan_ray import local_cluster
 from .serving import SMALL as SERVER_SMALL
 from .serving import Server
 
-pytestmark = [pytest.mark.ray, pytest.mark.skipif(importlib.util.find_spec("ray") is None,
+pytestmark = [pytest.mark.ray, pytest.mark.xdist_group("ray"), pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                                                   reason="the ray extra is not installed (pip install -e '.[ray]')")]
 
 SMALL = ["--cameras", "sphere:24", "--width", "64", "--height", "48"]

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -146,6 +147,25 @@ def test_bad_input_gets_invalid_argument_and_the_server_stays_healthy(server, me
 
 
 @pytest.mark.slow
+def descendants(pid: int) -> set[int]:
+    """Every live process below ``pid``, from /proc's children lists."""
+    out, todo = set(), [pid]
+    while todo:
+        for task in Path(f"/proc/{todo.pop()}/task").glob("*"):
+            kids = [int(k) for k in (task / "children").read_text().split()]
+            out.update(kids)
+            todo.extend(kids)
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Running, not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
 def test_kill_9_then_restart_loses_nothing(tmp_path, mesh_file):
     data = tmp_path / "data"
     s = Server(data, "--workers", "1")
@@ -154,11 +174,18 @@ def test_kill_9_then_restart_loses_nothing(tmp_path, mesh_file):
         done = c.create_job(mesh_id, **SMALL)
         assert c.wait(done)["state"] == "succeeded"
         before = c.result(done)
-        running = c.create_job(mesh_id, method="sarsa", episodes=3000, **SMALL)
+        running = c.create_job(mesh_id, method="sarsa", episodes=300, **SMALL)
         deadline = time.time() + 120
-        while c.status(running)["state"] != "running" and time.time() < deadline:
+        while c.status(running)["progress"].get("stage") != "planning" and time.time() < deadline:
             time.sleep(0.1)
+    left = descendants(s.proc.pid)
+    assert left  # the job's process, and the fork server it came from
     s.stop(signal.SIGKILL)
+    deadline = time.time() + 5
+    while left and time.time() < deadline:  # nothing of the killed server goes on writing
+        left = {pid for pid in left if alive(pid)}
+        time.sleep(0.1)
+    assert not left
     s = Server(data, "--workers", "1")
     try:
         assert "re-queued 1" in s.first_line

@@ -106,6 +106,9 @@ def uploads():
     return st.one_of(drawn, consistent())
 
 
+pytestmark = pytest.mark.xdist_group("fuzz")  # every test shares one fuzzed server
+
+
 @pytest.fixture(scope="module")
 def fuzzed(tmp_path_factory):
     data = tmp_path_factory.mktemp("fuzz")

@@ -150,9 +150,9 @@ def test_graceful_restarts_never_fail_a_job_and_stale_uploads_go(tmp_path, mesh_
     for _ in range(4):  # more than the 3 attempts a crash may cost
         with vcl.Client(s.address) as c:
             deadline = time.time() + 60
-            while c.status(job)["state"] != "running" and time.time() < deadline:
+            while c.status(job)["progress"].get("stage") != "planning" and time.time() < deadline:
                 time.sleep(0.1)
-            assert c.status(job)["state"] == "running"
+            assert c.status(job)["state"] == "running"  # and training: the worker runs, not just claimed
         s.stop(signal.SIGTERM)
         (data / "uploads" / "123-456.obj").write_bytes(b"half an upload")  # as a kill -9 mid-upload leaves
         s = Server(data)

@@ -163,6 +163,7 @@ def dense_file(tmp_path_factory):
     return path
 
 
+@pytest.mark.xdist_group("dense")  # shares a module fixture
 def test_meshes_are_parsed_outside_the_server_process(tmp_path, dense_file):
     size_mb = dense_file.stat().st_size / 2**20
     s = Server(tmp_path / "data")
@@ -178,6 +179,7 @@ def test_meshes_are_parsed_outside_the_server_process(tmp_path, dense_file):
         s.stop()
 
 
+@pytest.mark.xdist_group("dense")  # shares a module fixture
 def test_stored_meshes_pixels_and_job_time_are_bounded(tmp_path, dense_file):
     size_mb = dense_file.stat().st_size / 2**20
     s = Server(tmp_path / "data", "--max-store-mb", str(2.5 * size_mb), "--max-job-seconds", "3")

@@ -18,9 +18,9 @@ FIXTURE = Path(__file__).parent / "fixtures" / "plans_v0.json"
 
 
 def blob(subdivisions: int = 0) -> vm.Mesh:
-    """A smooth bumpy closed surface (20,480 faces, a few pixels each at 320x240), optionally
+    """A smooth bumpy closed surface (5,120 faces, a few pixels each at 160x120), optionally
     midpoint-subdivided: the same surface in 16x the faces, most of them below a pixel."""
-    s = trimesh.creation.icosphere(subdivisions=5)
+    s = trimesh.creation.icosphere(subdivisions=4)
     v = s.vertices * (1.0 + 0.2 * np.sin(3 * s.vertices[:, [0]]) * np.cos(2 * s.vertices[:, [1]]))
     f = s.faces
     for _ in range(subdivisions):
@@ -39,7 +39,7 @@ def test_greedy_plans_do_not_depend_on_the_tessellation():
     assert fine.n_faces == 16 * coarse.n_faces
     out = {}
     for m in (coarse, fine):
-        cams = vc.generate("sphere:100", m, 320, 240)
+        cams = vc.generate("sphere:100", m, 160, 120)
         vis = vv.compute(m, cams, vv.Settings(mode="surface"), jobs=2)
         inst = Instance(m, vis.seen())
         out[m.name] = (methods.plan(inst, "greedy", 1.0).n_views, inst.coverable_area / m.face_areas.sum())

@@ -209,6 +209,7 @@ def planned(tmp_path_factory):
     return tmp, json.loads(r.stdout)
 
 
+@pytest.mark.xdist_group("tour")  # shares a module fixture
 def test_cli_plan_with_a_tour(planned):
     _, plan = planned
     assert sorted(plan["order"]) == sorted(plan["views"]) and plan["tour_start"] == [0.0, 0.0, -4.0]
@@ -226,6 +227,7 @@ def run_export(tmp, fmt, *extra):
     return r, out
 
 
+@pytest.mark.xdist_group("tour")  # shares a module fixture
 def test_export_csv_and_json_carry_every_waypoint_in_order(planned):
     tmp, plan = planned
     wps = waypoints.waypoints(plan)
@@ -242,6 +244,7 @@ def test_export_csv_and_json_carry_every_waypoint_in_order(planned):
     assert doc["n_flights"] == len(plan["flights"])
 
 
+@pytest.mark.xdist_group("tour")  # shares a module fixture
 def test_export_kml_parses_with_its_required_elements(planned):
     tmp, plan = planned
     r, out = run_export(tmp, "kml", "--origin", "47.0,8.0,400", "--unit", "10")
@@ -266,6 +269,7 @@ def test_export_kml_parses_with_its_required_elements(planned):
     assert r.returncode == 2 and "format" in r.stderr
 
 
+@pytest.mark.xdist_group("tour")  # shares a module fixture
 def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
     tmp, plan = planned
     r, out = run_export(tmp, "mavlink", "--origin", "47.0,8.0,400")
@@ -288,6 +292,7 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
     assert sum(captured) == plan["n_views"]
 
 
+@pytest.mark.xdist_group("tour")  # shares a module fixture
 def test_export_gltf_draws_the_tour_and_the_frusta(planned):
     tmp, plan = planned
     r, out = run_export(tmp, "gltf")  # out.gltf: glTF JSON with embedded buffers

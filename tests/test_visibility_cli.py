@@ -65,16 +65,15 @@ def test_cache_serves_the_same_matrix(tmp_path):
     assert np.array_equal(vv.cached(m, cams, cache_dir=tmp_path).pixels.toarray(), a.pixels.toarray())
 
 
-def test_cli_visibility_then_plan_json(tmp_path, box_file):
+def test_cli_visibility_then_plan_json(tmp_path, box_file, capsys):
     out = tmp_path / "vis.npz"
     r = run_cli("visibility", box_file, "--cameras", "sphere:20", "--width", "64", "--height", "48", "--out", out)
     assert r.returncode == 0, r.stderr
     assert "0 degenerate" in r.stdout and "0 border" in r.stdout
-    for method in ("greedy", "alternating", "exact", "td"):
+    for method in ("greedy", "alternating", "exact", "td"):  # in this process: the command's own process is above
         extra = ["--episodes", "20"] if method == "td" else []
-        r = run_cli("plan", out, "--method", method, "--json", *extra)
-        assert r.returncode == 0, r.stderr
-        doc = json.loads(r.stdout)
+        assert main(["plan", str(out), "--method", method, "--json", *extra]) == 0
+        doc = json.loads(capsys.readouterr().out)
         for key in ("method", "views", "coverage", "rcc", "n_views", "n_candidates", "seconds"):
             assert key in doc
         assert doc["coverage"] >= 1.0 - 1e-9 and doc["n_views"] == len(doc["views"])

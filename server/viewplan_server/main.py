@@ -18,7 +18,7 @@ from grpc_reflection.v1alpha import reflection
 from viewplan_proto.v1 import viewplan_pb2 as pb
 from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
 
-from . import convert
+from . import convert, forks
 from .config import ServerConfig
 from .service import ViewPlanner
 from .store import Store
@@ -112,6 +112,7 @@ def _manager(name: str):
 
 
 def start(server, parts) -> None:
+    forks.start()  # from this thread, before any job or upload can need it
     parts["manager"].start()
     server.start()
     for name in ("", SERVICE):

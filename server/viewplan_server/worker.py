@@ -1,27 +1,20 @@
-"""Job execution: each job runs in its own spawned process (its own GL context); a manager
-thread in the server hands queued jobs to at most N such processes and enforces cancels."""
+"""Job execution: each job runs in its own process (its own GL context), forked from the server's
+fork server (:mod:`viewplan_server.forks`); a manager thread in the server hands queued jobs to at
+most N such processes and enforces cancels."""
 
 from __future__ import annotations
 
-import ctypes
 import json
 import multiprocessing as mp
+import os
 import signal
 import threading
 import time
-from multiprocessing import resource_tracker
 
+from . import forks
 from . import store as st
 
 CANCEL_GRACE_S = 2.0
-
-
-def _die_with_parent() -> None:
-    """Linux: get SIGKILL when the server dies, so a kill -9 leaves no orphan writing results."""
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
 
 
 class Reporter:
@@ -50,11 +43,6 @@ class Reporter:
             raise Cancelled("cancelled by request")
 
 
-#: Signals a terminal or service manager sends to the whole process group. Worker processes never
-#: take them: the server stops them itself and re-queues their jobs (:meth:`Manager.stop`).
-GROUP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
-
-
 def finite_result(result: dict) -> dict:
     """``result`` unchanged when it holds only finite numbers and at least one view; otherwise an
     :class:`InvalidInputError` (an input so extreme that the computation overflowed)."""
@@ -71,10 +59,10 @@ def finite_result(result: dict) -> dict:
     return result
 
 
-def run_job(data_dir: str, job_id: str) -> None:
+def run_job(data_dir: str, job_id: str, server_pid: int) -> None:
     """Process entry point: run the job's spec through the pipeline, store the result."""
-    _die_with_parent()
-    for sig in GROUP_SIGNALS:  # blocked until here by the Manager; ignored, they stay so in every thread
+    forks.end_with(server_pid)
+    for sig in forks.GROUP_SIGNALS:  # blocked in the fork server; ignored, they stay so in every thread
         signal.signal(sig, signal.SIG_IGN)
     from viewplan import pipeline
     from viewplan import visibility as vv
@@ -110,23 +98,20 @@ class Manager(threading.Thread):
     def __init__(self, store: st.Store, workers: int, max_job_seconds: float = float("inf")):
         super().__init__(daemon=True, name="job-manager")
         self.store, self.workers, self.max_job_seconds = store, workers, max_job_seconds
-        self._ctx = mp.get_context("spawn")
+        self._ctx = forks.context()
         self._running: dict[str, tuple[mp.Process, float, float | None]] = {}  # process, start, cancel seen
         self._halt = threading.Event()
         self.wake = threading.Event()
 
     def run(self) -> None:
-        # the workers this thread starts inherit its blocked signals. multiprocessing unblocks SIGINT and
-        # SIGTERM in the thread that first launches its resource tracker, so that is launched first.
-        resource_tracker.ensure_running()
         while not self._halt.is_set():
             self._reap()
             while len(self._running) < self.workers and not self._halt.is_set():
                 job = self.store.claim_next()
                 if job is None:
                     break
-                proc = self._ctx.Process(target=run_job, args=(str(self.store.root), job["id"]), daemon=True)
-                signal.pthread_sigmask(signal.SIG_BLOCK, GROUP_SIGNALS)
+                proc = self._ctx.Process(target=run_job, args=(str(self.store.root), job["id"], os.getpid()),
+                                         daemon=True)
                 proc.start()
                 self._running[job["id"]] = (proc, time.monotonic(), None)
             self.wake.wait(0.2)
