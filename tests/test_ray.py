@@ -17,14 +17,16 @@ import trimesh
 import viewplan_client as vcl
 from viewplan import pipeline
 from viewplan import visibility as vv
+from viewplan.cli import main
 from viewplan.spec import JobSpec
 from viewplan_ray import local_cluster
 
 from .serving import SMALL as SERVER_SMALL
 from .serving import Server
 
-pytestmark = [pytest.mark.ray, pytest.mark.xdist_group("ray"), pytest.mark.skipif(importlib.util.find_spec("ray") is None,
-                                                  reason="the ray extra is not installed (pip install -e '.[ray]')")]
+pytestmark = [pytest.mark.ray, pytest.mark.xdist_group("ray"),
+              pytest.mark.skipif(importlib.util.find_spec("ray") is None,
+                                 reason="the ray extra is not installed (pip install -e '.[ray]')")]
 
 SMALL = ["--cameras", "sphere:24", "--width", "64", "--height", "48"]
 
@@ -76,18 +78,21 @@ def test_the_cluster_listens_on_loopback_only(cluster):
 
 
 @pytest.mark.slow
-def test_sharded_visibility_equals_the_local_matrix(cluster, tmp_path):
+def test_sharded_visibility_equals_the_local_matrix(cluster, tmp_path, monkeypatch):
     address, _ = cluster
     mesh = tmp_path / "ball.ply"
     trimesh.creation.icosphere(subdivisions=3).export(mesh)
     outs = {}
-    for where in ("local", "ray"):
+    for where in ("local", "ray"):  # Ray's in a child: this process never joins the cluster, which outlives it
         out = tmp_path / f"{where}.npz"
-        extra = ["--ray", address] if where == "ray" else []
-        env = {**os.environ, "VIEWPLAN_CACHE_DIR": str(tmp_path / f"cache-{where}")}  # each renders afresh
-        r = subprocess.run([sys.executable, "-m", "viewplan.cli", "visibility", str(mesh), "--out", str(out),
-                            *SMALL, *extra], capture_output=True, text=True, timeout=180, env=env)
-        assert r.returncode == 0, r.stderr
+        monkeypatch.setenv("VIEWPLAN_CACHE_DIR", str(tmp_path / f"cache-{where}"))  # each renders afresh
+        args = ["visibility", str(mesh), "--out", str(out), *SMALL]
+        if where == "local":
+            assert main(args) == 0
+        else:
+            r = subprocess.run([sys.executable, "-m", "viewplan.cli", *args, "--ray", address], capture_output=True,
+                               text=True, timeout=180)
+            assert r.returncode == 0, r.stderr
         outs[where] = vv.load(out).pixels
     assert outs["ray"].shape == outs["local"].shape and (outs["ray"] != outs["local"]).nnz == 0
     assert outs["local"].nnz > 0
@@ -169,11 +174,10 @@ def test_a_report_on_ray_equals_the_local_report(cluster, tmp_path):
     trimesh.creation.icosphere(subdivisions=2).export(meshes / "ball.obj")
     common = ["--cameras", "sphere:16", "--width", "64", "--height", "48", "--episodes", "15", "--methods", "greedy",
               "td", "exact", "--fig8-rccs", "0.9", "--fig8-episodes", "5", "--time-limit", "5"]
-    for where in ("local", "ray"):  # in children: this process never joins the cluster, which outlives it
-        r = subprocess.run([sys.executable, "-m", "viewplan.cli", "report", str(meshes), "--out", str(tmp_path / where),
-                            *common, *(["--ray", address] if where == "ray" else [])],
-                           capture_output=True, text=True, timeout=300)
-        assert r.returncode == 0, r.stderr
+    assert main(["report", str(meshes), "--out", str(tmp_path / "local"), *common]) == 0
+    r = subprocess.run([sys.executable, "-m", "viewplan.cli", "report", str(meshes), "--out", str(tmp_path / "ray"),
+                        *common, "--ray", address], capture_output=True, text=True, timeout=300)  # a child, as above
+    assert r.returncode == 0, r.stderr
     local, ray = (json.loads((tmp_path / w / "results.json").read_text()) for w in ("local", "ray"))
     assert [r["name"] for r in ray] == [r["name"] for r in local] and len(local) == 2
     assert [(r["views"], r["by_rcc"], r["lower_bound"]) for r in ray] == \

@@ -247,6 +247,12 @@ def load_json(path) -> Cameras:
     return from_dict(doc)
 
 
+def from_document(doc: dict, width: int, height: int, yfov_deg: float) -> Cameras:
+    """:func:`from_dict`, with the image size and field of view that ``doc`` leaves out given here
+    (a job's ``width``, ``height`` and ``yfov_deg``)."""
+    return from_dict({"width": width, "height": height, "yfov_deg": yfov_deg, **doc})
+
+
 def from_dict(doc: dict) -> Cameras:
     """Build cameras from the JSON schema of :func:`load_json`.
 

@@ -115,7 +115,7 @@ def cameras_for(spec: JobSpec, mesh: vm.Mesh) -> vc.Cameras:
     if isinstance(cams, vc.Cameras):
         return cams
     if isinstance(cams, dict):
-        return vc.from_dict({"width": spec.width, "height": spec.height, "yfov_deg": spec.yfov_deg, **cams})
+        return vc.from_document(cams, spec.width, spec.height, spec.yfov_deg)
     return vc.generate(str(cams), mesh, spec.width, spec.height, spec.yfov_deg)
 
 

@@ -12,7 +12,6 @@ from pathlib import Path
 
 from viewplan import cameras as vc
 from viewplan import mesh as vm
-from viewplan import pipeline
 from viewplan.errors import InvalidInputError
 from viewplan_proto.v1 import viewplan_pb2 as pb
 from viewplan_proto.v1 import viewplan_pb2_grpc as pb_grpc
@@ -205,7 +204,7 @@ class ViewPlanner(pb_grpc.ViewPlannerServicer):
             raise BadRequest(f"spec.time_limit: at most {cap:g} seconds on this server, got {job.spec.time_limit:g}")
         if isinstance(job.spec.cameras, dict):
             try:
-                n = len(pipeline.cameras_for(job.spec, None))  # a list needs no mesh: bad cameras fail here
+                n = len(vc.from_document(job.spec.cameras, job.spec.width, job.spec.height, job.spec.yfov_deg))
             except InvalidInputError as exc:
                 raise convert.at_request_path(exc) from None
         else:
