@@ -6,8 +6,11 @@ import pytest
 
 from viewplan import methods, planners
 from viewplan.planners import best, coverage_of, exact
+from viewplan.registry import METHODS
 
 from .helpers import brute_force, instance_from_quads, random_instance
+
+HEURISTICS = [name for name, m in METHODS.items() if m.kind == "heuristic" and m.argument is None]
 
 pytestmark = pytest.mark.usefixtures("compiled_kernels")  # time limits below are kept after compiling
 
@@ -29,7 +32,7 @@ def test_best_is_never_worse_than_any_component_alone(seed):
     inst = random_instance(seed + 10, views=14)
     for rcc in (1.0, 0.95):
         p = methods.plan(inst, "best", rcc, time_limit=10)
-        alone = [planners.heuristic(inst, m, rcc).n_views for m in planners.HEURISTICS]
+        alone = [planners.heuristic(inst, m, rcc).n_views for m in HEURISTICS]
         alone.append(len(best.beam(inst, rcc, best.BEAM_WIDTH, float("inf"))))
         alone.append(methods.plan(inst, "exact", rcc, time_limit=10).n_views)
         assert p.n_views <= min(alone)

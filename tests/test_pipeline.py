@@ -4,6 +4,7 @@ import ast
 import re
 import subprocess
 import sys
+from contextlib import nullcontext
 from dataclasses import fields
 from pathlib import Path
 
@@ -131,6 +132,61 @@ def test_no_import_cycles():
             visit(node, [node])
     cycles = [c for c in cycles if not any(b.startswith(a + ".") for a, b in zip(c, c[1:], strict=False))]
     assert not cycles
+
+
+#: Layers from the bottom: a module imports from its own layer and those below it, never above.
+LAYERS = [
+    ("viewplan.errors", "viewplan.checks", "viewplan._kernels", "viewplan._surface"),
+    ("viewplan.mesh", "viewplan.registry", "viewplan.rules", "viewplan.tour", "viewplan.waypoints"),
+    ("viewplan.cameras",),
+    ("viewplan.spec", "viewplan.coverage", "viewplan.render"),
+    ("viewplan.visibility", "viewplan.planners", "viewplan.rl"),
+    ("viewplan.methods", "viewplan.report.pictures"),
+    ("viewplan.pipeline",),
+    ("viewplan.batch", "viewplan.report", "viewplan.bench", "viewplan.cli", "viewplan"),
+    ("viewplan_client", "viewplan_server", "viewplan_ray"),
+]
+
+
+def layer(module: str) -> int:
+    for rank, names in enumerate(LAYERS):
+        if any(module == n or module.startswith(n + ".") for n in names):
+            return rank
+    raise AssertionError(f"{module} is in no layer: add it to LAYERS")
+
+
+def test_no_module_imports_a_layer_above_it():
+    graph = {k: v for k, v in project_imports().items() if not k.startswith("tests")}
+    up = [(a, b) for a, deps in graph.items() for b in deps if layer(b) > layer(a)]
+    assert not up
+    assert layer("viewplan.registry") < layer("viewplan.spec") < layer("viewplan.methods")
+
+
+def test_a_jobspec_is_built_and_checked_without_the_planners():
+    code = ("import sys; from viewplan.spec import JobSpec; JobSpec(mesh='m.ply', method='lambda-greedy:0.5', "
+            "views_per_face=1, rcc=0.9); print(sorted(m for m in ('numba', 'scipy', 'trimesh', 'OpenGL', "
+            "'viewplan.methods', 'viewplan.visibility') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "[]", out.stderr
+
+
+def test_the_registry_names_what_the_planners_run():
+    from viewplan import registry
+    from viewplan.rl.planning import AGENT_CLASSES
+
+    assert registry.AGENTS == tuple(AGENT_CLASSES)
+    inst = Instance(vm.builtin("two-boxes"), vv.compute(vm.builtin("two-boxes"), vc.generate(
+        "sphere:12", vm.builtin("two-boxes"), 48, 36)).seen())
+    for m in registry.METHODS.values():
+        full = f"{m.name}:0.5" if m.argument else m.name
+        options = {"episodes": 3} if m.kind == "agent" else {}
+        p = methods.plan(inst, full, 1.0, time_limit=10, **options)
+        assert p.n_views > 0 and p.coverage == 1.0, full
+        with pytest.raises(InvalidInputError, match="views_per_face") if not m.multiview else nullcontext():
+            methods.plan(inst, full, 1.0, time_limit=10, views_per_face=2, **options)
+    for bad in ("nope", "greedy:1", "lambda-greedy", "lambda-greedy:-1", "lambda-greedy:inf"):
+        with pytest.raises(InvalidInputError, match="method"):
+            JobSpec(method=bad)
 
 
 def test_cli_starts_without_heavy_modules():

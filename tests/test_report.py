@@ -77,8 +77,8 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
 
 
 def test_fig6_pairs_each_visited_state_with_its_return():
-    from viewplan.report.learning import policy_value, value_scatter
     from viewplan.rl import planning
+    from viewplan.rl.plots import policy_value, value_scatter
 
     from .helpers import random_instance
 

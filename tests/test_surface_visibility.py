@@ -9,7 +9,7 @@ import trimesh
 
 from viewplan import cameras as vc
 from viewplan import mesh as vm
-from viewplan import methods
+from viewplan import methods, registry
 from viewplan import visibility as vv
 from viewplan.coverage import Instance
 from viewplan.errors import InvalidInputError
@@ -115,7 +115,7 @@ def test_pixel_rule_reproduces_the_previous_version():
         vis = vv.compute(mesh, vc.generate(case["cameras"], mesh, case["width"], case["height"]),
                          vv.Settings(mode="pixels"))
         assert (vis.pixels.nnz, int(vis.pixels.sum())) == (case["nnz"], case["pixel_sum"]), case
-        options = {"episodes": 30, "seed": 0} if case["method"] in methods.AGENTS else {}
+        options = {"episodes": 30, "seed": 0} if case["method"] in registry.AGENTS else {}
         p = methods.plan(Instance(mesh, vis.seen()), case["method"], case["rcc"], time_limit=30, **options)
         assert p.views == case["views_ties_lowest"], case
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .checks import is_int, is_real
 from .errors import CameraError
 from .mesh import Mesh, frozen
 
@@ -306,7 +307,7 @@ def from_dict(doc: dict) -> Cameras:
 def _number(d: dict, key: str, default, field: str, integer: bool = False, low=-math.inf, high=math.inf):
     """``d[key]`` (or ``default`` when absent) checked to be a number in [low, high]."""
     v = d.get(key, default)
-    if not ((_is_int(v) if integer else _is_real(v)) and math.isfinite(v) and low <= v <= high):
+    if not ((is_int(v) if integer else is_real(v)) and math.isfinite(v) and low <= v <= high):
         what = "an integer" if integer else "a number"
         raise CameraError(f"expected {what} in [{_g(low)}, {_g(high)}], got {_shown(v)}", field)
     return int(v) if integer else float(v)
@@ -316,19 +317,11 @@ def _point(d: dict, key: str, where: str) -> list[float]:
     """``d[key]`` checked to be three finite numbers of magnitude at most :data:`MAX_COORD`."""
     v = d.get(key)
     if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(
-            _is_real(x) and math.isfinite(x) and abs(x) <= MAX_COORD for x in v)):
+            is_real(x) and math.isfinite(x) and abs(x) <= MAX_COORD for x in v)):
         what = "missing" if v is None else "got values out of that range" if isinstance(v, (list, tuple)) and \
             len(v) == 3 else f"got {_shown(v)}"
         raise CameraError(f"expected three finite numbers x, y, z within ±{_g(MAX_COORD)} ({what})", f"{where}.{key}")
     return [float(x) for x in v]
-
-
-def _is_real(x) -> bool:
-    return type(x) in (float, int) or (isinstance(x, numbers.Real) and not isinstance(x, bool))  # fast path first
-
-
-def _is_int(x) -> bool:
-    return type(x) is int or (isinstance(x, numbers.Integral) and not isinstance(x, bool))
 
 
 def _g(x: float) -> str:

@@ -1,67 +1,55 @@
 """Every planning method behind one call: ``plan(instance, method, rcc, ...) -> Plan``.
 
 This module sits above :mod:`viewplan.planners` (greedy family, exact) and :mod:`viewplan.rl`
-(the learning agents), which do not import each other's dispatch.
+(the learning agents), which do not import each other's dispatch. The names, what each method reads
+and supports, and their checks are in :mod:`viewplan.registry`.
 """
 
 from __future__ import annotations
 
 import time
 
-from . import planners
+from . import planners, registry
 from .coverage import Instance
 from .errors import InvalidInputError
 from .planners import exact
-from .planners.record import Plan, check_rcc
-from .rl.planning import AGENT_CLASSES
+from .planners.record import Plan
 
-AGENTS = tuple(AGENT_CLASSES)
-#: Methods that plan with more than one view per face (``views_per_face``).
-K_METHODS = ("greedy", "exact", "best")
-
-
-def check_views_per_face(method: str, k: int) -> None:
-    """More than one view per face works with :data:`K_METHODS` only."""
-    name, _ = parse_method(method)
-    if k > 1 and name not in K_METHODS:
-        raise InvalidInputError(f"more than one view per face works with {', '.join(K_METHODS)}, not {method} "
-                                "(the paper's boundary term is for one)", "views_per_face")
-METHODS = planners.HEURISTICS + ("lambda-greedy:λ", "exact", "best") + AGENTS
-
-
-def parse_method(method: str) -> tuple[str, float | None]:
-    """``'lambda-greedy:0.5'`` -> ``('lambda-greedy', 0.5)``, ``'td'`` -> ``('td', None)``; validates."""
-    name, _, arg = str(method).partition(":")
-    if name == "lambda-greedy":
-        return name, planners.parse_lambda(method)
-    if arg or name not in planners.HEURISTICS + ("exact", "best") + AGENTS:
-        raise InvalidInputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}", "method")
-    return name, None
+__all__ = ["plan", "run"]
 
 
 def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limit: float = 60.0,
          prune_views: bool = False, beam_width: int = 8, progress=None, views_per_face: int = 1,
          **agent_options) -> Plan:
-    """Plan with any of :data:`METHODS`; ``agent_options`` go to
-    :func:`viewplan.rl.planning.plan_with_agent` (episodes, seed, model, start, callback, ...)."""
-    name, _ = parse_method(method)
-    rcc = check_rcc(rcc)
+    """Plan with any method of :data:`viewplan.registry.METHODS`, checking the arguments first;
+    ``agent_options`` go to :func:`viewplan.rl.planning.plan_with_agent` (episodes, seed, model,
+    start, callback, ...)."""
+    m, _ = registry.parse(method)
+    rcc = registry.check_rcc(rcc)
+    registry.check_views_per_face(m, views_per_face)
+    return run(instance, m, method, rcc, time_limit, prune_views, beam_width, progress, views_per_face,
+               **agent_options)
+
+
+def run(instance: Instance, m: registry.Method, method: str, rcc: float, time_limit: float, prune_views: bool,
+        beam_width: int, progress, views_per_face: int, **agent_options) -> Plan:
+    """:func:`plan` with checked arguments (a :class:`viewplan.spec.JobSpec` checked them): ``m`` is
+    the registry entry of the full method string ``method``."""
     if instance.coverable_area <= 0:
         raise InvalidInputError("no candidate view sees any face", "cameras")
     start = time.perf_counter()
-    check_views_per_face(method, views_per_face)
     if views_per_face > 1:
         from .planners.multiview import plan_k
 
-        out = plan_k(instance, name, rcc, views_per_face, time_limit)
+        out = plan_k(instance, m.name, rcc, views_per_face, time_limit)
         out.seconds = time.perf_counter() - start
         return out
-    if name == "best":
+    if m.kind == "best":
         from .planners.best import plan_best
 
         out = plan_best(instance, rcc, time_limit, beam_width, progress)
-    elif name == "exact":
-        best = min((planners.heuristic(instance, m, rcc) for m in ("greedy", "textbook-greedy")),
+    elif m.kind == "exact":
+        best = min((planners.heuristic(instance, h, rcc) for h in ("greedy", "textbook-greedy")),
                    key=lambda p: p.n_views)
         warm = planners.prune(instance, best.views, rcc)
         result = exact.solve(instance, rcc, time_limit, warm_start=warm, deadline=start + time_limit)
@@ -70,10 +58,10 @@ def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limi
                    n_candidates=instance.n_views, optimal=result.optimal and views == result.views,
                    lower_bound=result.lower_bound, lp_bound=result.lp_bound, params={"time_limit": time_limit},
                    trace=[f"reductions: {result.stats}"])
-    elif name in AGENTS:
+    elif m.kind == "agent":
         from .rl import planning
 
-        out = planning.plan_with_agent(instance, name, rcc, time_limit=time_limit, **agent_options)
+        out = planning.plan_with_agent(instance, m.name, rcc, time_limit=time_limit, **agent_options)
     else:
         out = planners.heuristic(instance, method, rcc)
     if prune_views:

@@ -156,10 +156,10 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
 
     emit = _checker(progress, cancel)
     inst = instance_of(vis)
-    name, _ = methods.parse_method(spec.method)
+    method, _ = spec.plan_method()
     keep: dict = {}
     total, options = 0, {}
-    if name in methods.AGENTS:
+    if method.kind == "agent":
         from .rl.agent import Config
 
         total = spec.episodes if spec.episodes is not None else Config.episodes
@@ -167,10 +167,9 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
         if checkpoint is not None:
             options["checkpoint"] = checkpoint
     emit({"stage": "planning", "episode": 0, "total": total, "current_views": 0, "best_views": 0})
-    if name == "best":
-        options = {"beam_width": spec.beam_width, "progress": emit}
-    p = methods.plan(inst, spec.method, spec.rcc, time_limit=spec.time_limit, prune_views=spec.prune,
-                     views_per_face=spec.views_per_face, **options)
+    progress_of_best = emit if method.kind == "best" else None
+    p = methods.run(inst, method, spec.method, spec.rcc, spec.time_limit, spec.prune, spec.beam_width,
+                    progress_of_best, spec.views_per_face, **options)
     p.mesh_hash, p.camera_hash = vis.mesh.hash, vis.cameras.hash
     return Result(spec, vis, p, keep.get("agent"), tour(spec, vis, p) if spec.wants_tour else None)
 
@@ -191,7 +190,7 @@ def run(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bo
         return Result(spec, vis)
     result = plan(spec, vis, progress, cancel, checkpoint)
     if spec.plots and result.agent is not None:
-        from .report.learning import write_plots
+        from .rl.plots import write_plots
 
         write_plots(result.agent, result.plan.params["policy_plan"], Path(spec.plots))
     return result

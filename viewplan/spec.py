@@ -8,12 +8,15 @@ they disagree). Add a new option here, then read it in :func:`viewplan.pipeline.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from . import registry
+from .cameras import MAX_COORD, MAX_IMAGE_SIDE, MAX_YFOV_DEG, MIN_YFOV_DEG
+from .checks import is_finite, is_int
 from .errors import InvalidInputError
+from .rules import Settings
 
 #: An upper bound on training episodes a job may ask for (the paper trains 100K).
 MAX_EPISODES = 10_000_000
@@ -96,37 +99,30 @@ class JobSpec:
 
     def validate(self) -> None:
         """Check every field that needs no mesh; raise :class:`InvalidInputError` naming it."""
-        from .cameras import MAX_COORD, MAX_IMAGE_SIDE, MAX_YFOV_DEG, MIN_YFOV_DEG
-        from .planners.record import check_rcc
-
         for name in ("width", "height"):
             v = getattr(self, name)
-            if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
+            if not (is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
                 raise InvalidInputError(f"must be an integer in [1, {MAX_IMAGE_SIDE}], got {v!r}", name)
-        if not (_is_real(self.yfov_deg) and MIN_YFOV_DEG <= self.yfov_deg <= MAX_YFOV_DEG):
+        if not (is_finite(self.yfov_deg) and MIN_YFOV_DEG <= self.yfov_deg <= MAX_YFOV_DEG):
             raise InvalidInputError(f"must lie in [{MIN_YFOV_DEG:g}, {MAX_YFOV_DEG:g}] degrees, got {self.yfov_deg!r}",
                                     "yfov_deg")
         self.settings()  # visibility, min_pixels, max_range, max_incidence_deg, min_resolution
-        if self.jobs is not None and not (_is_int(self.jobs) and self.jobs >= 1):
+        if self.jobs is not None and not (is_int(self.jobs) and self.jobs >= 1):
             raise InvalidInputError(f"must be an integer >= 1 (unset: all cores), got {self.jobs!r}", "jobs")
         if not self.visibility_only:
-            from .methods import parse_method
-
-            parse_method(self.method)
-            check_rcc(self.rcc)
-        if not (_is_real(self.time_limit) and 0 < self.time_limit < math.inf):
+            method, _ = self.plan_method()
+            registry.check_rcc(self.rcc)
+        if not (is_finite(self.time_limit) and 0 < self.time_limit < math.inf):
             raise InvalidInputError(f"must be a positive number of seconds, got {self.time_limit!r}", "time_limit")
-        if self.episodes is not None and not (_is_int(self.episodes) and 0 <= self.episodes <= MAX_EPISODES):
+        if self.episodes is not None and not (is_int(self.episodes) and 0 <= self.episodes <= MAX_EPISODES):
             raise InvalidInputError(f"must be an integer in [0, {MAX_EPISODES}], got {self.episodes!r}", "episodes")
-        if not (_is_int(self.views_per_face) and 1 <= self.views_per_face <= 64):
+        if not (is_int(self.views_per_face) and 1 <= self.views_per_face <= 64):
             raise InvalidInputError(f"must be an integer in [1, 64], got {self.views_per_face!r}", "views_per_face")
         if not self.visibility_only:
-            from .methods import check_views_per_face
-
-            check_views_per_face(self.method, self.views_per_face)
-        if not (_is_int(self.beam_width) and 1 <= self.beam_width <= 1024):
+            registry.check_views_per_face(method, self.views_per_face)
+        if not (is_int(self.beam_width) and 1 <= self.beam_width <= 1024):
             raise InvalidInputError(f"must be an integer in [1, 1024], got {self.beam_width!r}", "beam_width")
-        if not (_is_int(self.seed) and 0 <= self.seed < 2**63):
+        if not (is_int(self.seed) and 0 <= self.seed < 2**63):
             raise InvalidInputError(f"must be an integer in [0, 2**63 - 1], got {self.seed!r}", "seed")
         if self.start not in STARTS:
             raise InvalidInputError(f"must be one of {', '.join(STARTS)}, got {self.start!r}", "start")
@@ -142,10 +138,10 @@ class JobSpec:
                 raise InvalidInputError("must be three finite numbers x,y,z within ±1e9 mesh units",
                                         "tour_start")
             object.__setattr__(self, "tour_start", point)
-        if not (_is_real(self.tour_margin) and abs(self.tour_margin) <= MAX_COORD):
+        if not (is_finite(self.tour_margin) and abs(self.tour_margin) <= MAX_COORD):
             raise InvalidInputError(f"must be a number of mesh units within ±1e9, got {self.tour_margin!r}",
                                     "tour_margin")
-        if self.max_flight_length is not None and not (_is_real(self.max_flight_length)
+        if self.max_flight_length is not None and not (is_finite(self.max_flight_length)
                                                        and 0 < self.max_flight_length <= MAX_COORD):
             raise InvalidInputError(f"must be a positive number of mesh units, at most 1e9, "
                                     f"got {self.max_flight_length!r}", "max_flight_length")
@@ -154,10 +150,12 @@ class JobSpec:
     def wants_tour(self) -> bool:
         return self.tour or self.tour_start is not None or self.max_flight_length is not None
 
-    def settings(self):
-        """The :class:`viewplan.visibility.Settings` of this job."""
-        from .visibility import Settings
+    def plan_method(self) -> tuple[registry.Method, float | None]:
+        """The registry entry of ``method`` and its argument (``lambda-greedy:0.5`` -> 0.5)."""
+        return registry.parse(self.method)
 
+    def settings(self) -> Settings:
+        """The :class:`viewplan.rules.Settings` of this job."""
         return Settings(self.min_pixels, self.max_range, self.max_incidence_deg, self.visibility,
                         self.min_resolution)
 
@@ -202,11 +200,3 @@ def spec_from_args(args, **fixed) -> JobSpec:
 def defaults() -> dict:
     """Field name -> default value, the one table every entry point reads."""
     return {f.name: f.default for f in fields(JobSpec) if f.default is not MISSING}
-
-
-def _is_int(x) -> bool:
-    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
-
-
-def _is_real(x) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)

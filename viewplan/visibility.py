@@ -21,51 +21,14 @@ import scipy.sparse as sp
 from . import cameras as cam
 from .errors import InvalidInputError
 from .mesh import Mesh, from_arrays, frozen
+from .rules import Settings
 
 FORMAT_VERSION = 1
-MODES = ("surface", "pixels")
 #: How far in front of a centroid, in pixel footprints, a rendered face's plane may pass and still
 #: count as the same surface (docs/planning.md).
 SURFACE_SLACK_PX = 0.5
 #: Fewer views than this are rendered in-process: spawning a GL process costs about a second.
 MIN_VIEWS_PER_JOB = 24
-
-
-@dataclass(frozen=True)
-class Settings:
-    """What decides whether a face counts as seen by a view.
-
-    ``mode``: ``"surface"`` (default) counts a face when it owns ``min_pixels`` pixels of the ID
-    buffer *or* its centroid is in the frustum and not occluded (docs/planning.md); ``"pixels"`` is
-    the paper's rule alone. Limits on top of either rule (``None`` disables one):
-    ``max_range`` (mesh units) camera-to-centroid distance; ``max_incidence_deg`` angle between
-    the viewing ray and the face normal (either side); ``min_resolution`` (pixels per mesh unit
-    along the surface) ``f_px * cos(incidence) / distance``, with ``f_px`` the focal length in pixels.
-    """
-
-    min_pixels: int = 1
-    max_range: float | None = None
-    max_incidence_deg: float | None = None
-    mode: str = "surface"
-    min_resolution: float | None = None
-
-    def __post_init__(self):
-        if self.mode not in MODES:
-            raise InvalidInputError(f"must be one of {', '.join(MODES)}, got {self.mode!r}", "visibility")
-        if not (isinstance(self.min_pixels, (int, np.integer)) and not isinstance(self.min_pixels, bool)
-                and self.min_pixels >= 1):
-            raise InvalidInputError(f"must be an integer >= 1, got {self.min_pixels!r}", "min_pixels")
-        for name in ("max_range", "min_resolution"):
-            value = getattr(self, name)
-            if value is not None and not (_is_number(value) and np.isfinite(value) and value > 0):
-                raise InvalidInputError(f"must be a positive number, got {value!r}", name)
-        value = self.max_incidence_deg
-        if value is not None and not (_is_number(value) and 0 < value <= 90):
-            raise InvalidInputError(f"must lie in (0, 90], got {value!r}", "max_incidence_deg")
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
 
 
 @dataclass(eq=False)

@@ -16,38 +16,22 @@ from ..coverage import Instance
 from ..errors import InvalidInputError
 from . import greedy
 from .prune import coverage_of, prune
-from .record import Plan, check_rcc, meets
+from .record import Plan, meets
 
-HEURISTICS = ("greedy", "alternating", "textbook-greedy", "multistart-greedy")
-
-__all__ = ["HEURISTICS", "Plan", "check_rcc", "coverage_of", "heuristic", "meets", "parse_lambda", "prune"]
-
-
-def parse_lambda(method: str) -> float:
-    """``'lambda-greedy:0.5'`` -> 0.5."""
-    _, _, arg = str(method).partition(":")
-    try:
-        lam = float(arg)
-    except ValueError:
-        raise InvalidInputError(f"lambda-greedy needs a number, as in lambda-greedy:0.5 (got {method!r})",
-                                "method") from None
-    if not (lam >= 0 and lam < float("inf")):
-        raise InvalidInputError(f"λ must be a finite number >= 0, got {arg}", "method")
-    return lam
+__all__ = ["Plan", "coverage_of", "heuristic", "meets", "prune"]
 
 
 def heuristic(instance: Instance, method: str, rcc: float) -> Plan:
-    """Run one of the greedy-family planners."""
-    name = str(method).partition(":")[0]
-    lam = parse_lambda(method) if name == "lambda-greedy" else None
-    rcc = check_rcc(rcc)
+    """Run one of the greedy-family planners (``kind == "heuristic"`` in :mod:`viewplan.registry`);
+    ``method`` and ``rcc`` are checked at the edge (:func:`viewplan.methods.plan`, the JobSpec)."""
+    name, _, arg = str(method).partition(":")
     start = time.perf_counter()
     if name == "greedy":
         state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0)
     elif name == "alternating":
         state, lambdas, trace = greedy.run(instance, rcc, greedy.alternating)
     elif name == "lambda-greedy":
-        state, lambdas, trace = greedy.run(instance, rcc, lambda k: lam)
+        state, lambdas, trace = greedy.run(instance, rcc, lambda k: float(arg))
     elif name == "textbook-greedy":
         state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0, overlap_rule=False)
         lambdas = None

@@ -4,23 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-import numpy as np
-
-from ..errors import InvalidInputError
-
 #: Relative slack on the RCC test below 1, so float summation order never decides it.
 RCC_TOLERANCE = 1e-9
-
-
-def check_rcc(rcc: float) -> float:
-    """Validate a relative coverage criterion: a number in (0, 1]."""
-    try:
-        value = float(rcc)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"must be a number in (0, 1], got {rcc!r}", "rcc") from None
-    if not (np.isfinite(value) and 0.0 < value <= 1.0):
-        raise InvalidInputError(f"must lie in (0, 1], got {rcc!r}", "rcc")
-    return value
 
 
 def meets(coverage: float, rcc: float) -> bool:

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import mesh as vm
 from .. import methods as vmethods
-from .. import pipeline
+from .. import pipeline, registry
 from ..errors import InvalidInputError, ViewplanError
 from . import pictures
 
@@ -32,7 +32,7 @@ PAPER_RCC_099 = {"mountains", "yosemite_valley", "wind_turbine", "skull", "statu
 def split_method(key: str) -> tuple[str, str]:
     """A report method key -> (planning method, agents' protocol): ``td:paper`` -> (``td``, ``paper``)."""
     name, _, protocol = key.partition(":")
-    if protocol == "paper" and name in vmethods.AGENTS:
+    if protocol == "paper" and name in registry.AGENTS:
         return name, "paper"
     return key, "product"
 
@@ -120,12 +120,12 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
         log.status(f"{path.stem}: {method}")
         name, protocol = split_method(method)
         # agents train their whole episode budget here; --time-limit is the exact solver's
-        limit = REPORT_AGENT_TIME_LIMIT if name in vmethods.AGENTS else base.time_limit
+        limit = REPORT_AGENT_TIME_LIMIT if name in registry.AGENTS else base.time_limit
         spec = base.replace(method=name, protocol=protocol, visibility_only=False, time_limit=limit)
-        p, agent = _plan(spec, vis, trained, log.episode(method) if name in vmethods.AGENTS else None)
+        p, agent = _plan(spec, vis, trained, log.episode(method) if name in registry.AGENTS else None)
         plans[method] = p
         res.views[method], res.seconds[method] = p.n_views, p.seconds
-        if name in vmethods.AGENTS:
+        if name in registry.AGENTS:
             res.protocol[method] = protocol
             res.ms_per_episode[method] = p.params["ms_per_episode"]
             res.sources[method] = p.source
@@ -141,7 +141,7 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
                 continue
             log.status(f"{path.stem}: {method} at RCC {rcc}")
             name, protocol = split_method(method)
-            limit = REPORT_AGENT_TIME_LIMIT if name in vmethods.AGENTS else args.fig8_time_limit
+            limit = REPORT_AGENT_TIME_LIMIT if name in registry.AGENTS else args.fig8_time_limit
             spec = base.replace(method=name, protocol=protocol, rcc=rcc, visibility_only=False,
                                 episodes=args.fig8_episodes, time_limit=limit)
             row[method] = _plan(spec, vis, trained)[0].n_views
@@ -159,7 +159,7 @@ def _plan(spec, vis, trained: dict, progress=None):
                           prune_views=spec.prune, protocol=spec.protocol, trained=trained[spec.method])
         return p, trained[spec.method][0]
     run = pipeline.plan(spec, vis, progress)
-    if spec.method in vmethods.AGENTS:
+    if spec.method in registry.AGENTS:
         trained[spec.method] = (run.agent, run.plan.params["ms_per_episode"])
     return run.plan, run.agent
 
@@ -189,7 +189,7 @@ def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
     pictures.export_coverage_scene(mesh, seen, cams, best.views, folder / f"{res.name}_coverage.glb")
     agents = ctx.get("agents") or {}
     if agents:  # Fig. 6 for TD (the paper's), else the first agent run
-        from .learning import write_value_scatter
+        from ..rl.plots import write_value_scatter
 
         name = next((m for m in ("td:paper", "td") if m in agents), next(iter(agents)))
         write_value_scatter(agents[name], folder / f"{res.name}_fig6.png",
@@ -205,7 +205,7 @@ def write_table(out: Path, results: list[MeshResult], methods) -> None:
         rows.append(("Proven lower bound", [r.lower_bound for r in ok]))
         rows.append(("Optimal", ["yes" if r.optimal else "no" for r in ok]))
     rows.insert(1, ("RCC", [r.rcc for r in ok]))
-    agents = [m for m in methods if split_method(m)[0] in vmethods.AGENTS]
+    agents = [m for m in methods if split_method(m)[0] in registry.AGENTS]
     for m in agents:
         rows.append((f"{LABELS[m]} ms/episode", [_fmt(r.ms_per_episode.get(m)) for r in ok]))
     for m in agents:
@@ -247,7 +247,7 @@ def write_figures(out: Path, results: list[MeshResult], methods) -> None:
     import matplotlib.pyplot as plt
 
     ok = [r for r in results if not r.error]
-    agents = list(dict.fromkeys(split_method(m)[0] for m in methods if split_method(m)[0] in vmethods.AGENTS))
+    agents = list(dict.fromkeys(split_method(m)[0] for m in methods if split_method(m)[0] in registry.AGENTS))
     fig, ax = plt.subplots(figsize=(7, 4))
     for m in agents:
         curves = [np.asarray(r.histories[m], float) for r in ok if r.histories.get(m)]
@@ -344,7 +344,7 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     paths = expand(args.inputs)
     for m in args.methods:
-        vmethods.parse_method(split_method(m)[0])
+        registry.parse(split_method(m)[0])
     episodes_for(getattr(args, "episodes_for", None))
     start = time.perf_counter()
     results = []

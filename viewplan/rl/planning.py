@@ -18,7 +18,7 @@ import numpy as np
 from ..coverage import Instance
 from ..errors import InvalidInputError, ModelFileError
 from ..planners import coverage_of, heuristic
-from ..planners.record import Plan, check_rcc
+from ..planners.record import Plan
 from .agent import Agent, Config
 from .env import Transitions, ViewPlanningEnv
 from .mlp import MLP
@@ -93,7 +93,6 @@ def train(instance: Instance, method: str, rcc: float, episodes: int | None = No
 
     ``checkpoint`` (a path): resume from it when it holds this agent on this instance, and save
     the agent there every :data:`CHECKPOINT_S` seconds, so a restarted job goes on where it was."""
-    rcc = check_rcc(rcc)
     config = config or Config()
     if episodes is not None:
         if int(episodes) < 0:
@@ -169,7 +168,6 @@ def plan_with_agent(instance: Instance, method: str, rcc: float, episodes: int |
 
     ``trained``: ``(agent, ms per episode)`` of an agent already trained on this instance and RCC
     (e.g. for the other protocol), planned with as it is."""
-    rcc = check_rcc(rcc)
     t0 = time.perf_counter()
     if trained is not None:
         agent, ms = trained

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..rl.planning import rollout, start_value
-from ..rl.td import TD
+from .planning import rollout, start_value
+from .td import TD
 
 
 def policy_value(agent, s: tuple) -> float:
