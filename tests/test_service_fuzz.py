@@ -110,9 +110,9 @@ pytestmark = pytest.mark.xdist_group("fuzz")  # every test shares one fuzzed ser
 
 
 @pytest.fixture(scope="module")
-def fuzzed(tmp_path_factory):
+def fuzzed(tmp_path_factory, compiled_kernels):
     data = tmp_path_factory.mktemp("fuzz")
-    s = InProcess(data / "data", workers=1, max_queued=4, max_job_seconds=5, max_job_pixels=2e5)
+    s = InProcess(data / "data", workers=1, max_queued=4, max_job_seconds=30, max_job_pixels=2e5)
     with vcl.Client(s.address) as c:
         KNOWN["mesh_id"] = c.upload_mesh(trimesh.creation.icosphere(subdivisions=2))
         KNOWN["job_id"] = c.create_job(KNOWN["mesh_id"], **SMALL)
