@@ -6,7 +6,7 @@ import pytest
 
 from viewplan import methods, planners
 from viewplan.planners import best, coverage_of, exact
-from viewplan.registry import METHODS
+from viewplan.registry import BEAM_WIDTH, METHODS
 
 from .helpers import brute_force, instance_from_quads, random_instance
 
@@ -33,7 +33,7 @@ def test_best_is_never_worse_than_any_component_alone(seed):
     for rcc in (1.0, 0.95):
         p = methods.plan(inst, "best", rcc, time_limit=10)
         alone = [planners.heuristic(inst, m, rcc).n_views for m in HEURISTICS]
-        alone.append(len(best.beam(inst, rcc, best.BEAM_WIDTH, float("inf"))))
+        alone.append(len(best.beam(inst, rcc, BEAM_WIDTH, float("inf"))))
         alone.append(methods.plan(inst, "exact", rcc, time_limit=10).n_views)
         assert p.n_views <= min(alone)
 

@@ -62,6 +62,30 @@ def test_cli_flags_take_the_spec_defaults():
     assert sub["train"].parse_args(["m.ply", "--out", "x"]).method == "td"  # the one documented override
 
 
+def test_the_library_functions_take_the_spec_defaults():
+    import inspect
+
+    spec = defaults()
+    plan = inspect.signature(methods.plan).parameters
+    assert (plan["rcc"].default, plan["time_limit"].default, plan["beam_width"].default, plan["method"].default,
+            plan["views_per_face"].default, plan["prune_views"].default) == \
+        (spec["rcc"], spec["time_limit"], spec["beam_width"], spec["method"], spec["views_per_face"], spec["prune"])
+    generate = inspect.signature(vc.generate).parameters
+    assert (generate["width"].default, generate["height"].default, generate["yfov_deg"].default) == \
+        (spec["width"], spec["height"], spec["yfov_deg"])
+    settings = vv.Settings()
+    assert (settings.mode, settings.min_pixels, settings.max_range, settings.max_incidence_deg,
+            settings.min_resolution) == (spec["visibility"], spec["min_pixels"], spec["max_range"],
+                                         spec["max_incidence_deg"], spec["min_resolution"])
+    doc = vc.from_dict({"cameras": [{"position": [0, 0, 5], "look_at": [0, 0, 0]}]})
+    assert (doc.width, doc.height) == (spec["width"], spec["height"])
+    from viewplan.planners import best, exact, multiview
+
+    for f in (exact.solve, multiview.plan_k, best.plan_best):  # below the edge: told, never defaulted
+        params = inspect.signature(f).parameters
+        assert all(params[p].default is inspect.Parameter.empty for p in ("time_limit", "beam_width") if p in params)
+
+
 def test_server_fills_unset_fields_with_the_spec_defaults():
     from viewplan_proto.v1 import viewplan_pb2 as pb
     from viewplan_server.convert import spec_from_proto, spec_to_proto

@@ -18,8 +18,8 @@ from .planners.record import Plan
 __all__ = ["plan", "run"]
 
 
-def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limit: float = 60.0,
-         prune_views: bool = False, beam_width: int = 8, progress=None, views_per_face: int = 1,
+def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limit: float = registry.TIME_LIMIT_S,
+         prune_views: bool = False, beam_width: int = registry.BEAM_WIDTH, progress=None, views_per_face: int = 1,
          **agent_options) -> Plan:
     """Plan with any method of :data:`viewplan.registry.METHODS`, checking the arguments first;
     ``agent_options`` go to :func:`viewplan.rl.planning.plan_with_agent` (episodes, seed, model,

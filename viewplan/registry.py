@@ -14,6 +14,11 @@ from dataclasses import dataclass
 
 from .errors import InvalidInputError
 
+#: Seconds of planning a method with a time limit takes unless told (the JobSpec's and
+#: :func:`viewplan.methods.plan`'s default).
+TIME_LIMIT_S = 60.0
+#: States per depth of ``best``'s beam search over λ sequences unless told.
+BEAM_WIDTH = 8
 #: Fields every method reads (beside ``mesh``, ``cameras`` and the visibility settings).
 COMMON = ("rcc", "prune")
 #: Fields the learning agents read.

@@ -13,7 +13,15 @@ from pathlib import Path
 from typing import Any
 
 from . import registry
-from .cameras import MAX_COORD, MAX_IMAGE_SIDE, MAX_YFOV_DEG, MIN_YFOV_DEG
+from .cameras import (
+    DEFAULT_HEIGHT,
+    DEFAULT_WIDTH,
+    DEFAULT_YFOV_DEG,
+    MAX_COORD,
+    MAX_IMAGE_SIDE,
+    MAX_YFOV_DEG,
+    MIN_YFOV_DEG,
+)
 from .checks import is_finite, is_int
 from .errors import InvalidInputError
 from .rules import Settings
@@ -42,9 +50,9 @@ class JobSpec:
     #: ``sphere:N`` | ``hemisphere:N`` | ``surface:N``, a camera JSON file, a camera JSON document
     #: (dict, docs/formats.md) or a :class:`viewplan.cameras.Cameras`.
     cameras: Any = _opt("sphere:100", "sphere:N | hemisphere:N | surface:N | cameras.json")
-    width: int = _opt(640, "image width", "pixels")
-    height: int = _opt(480, "image height", "pixels")
-    yfov_deg: float = _opt(60.0, "vertical field of view", "degrees", flag="--yfov")
+    width: int = _opt(DEFAULT_WIDTH, "image width", "pixels")
+    height: int = _opt(DEFAULT_HEIGHT, "image height", "pixels")
+    yfov_deg: float = _opt(DEFAULT_YFOV_DEG, "vertical field of view", "degrees", flag="--yfov")
     #: ``surface``: a face is seen when it owns ``min_pixels`` pixels or its centroid is in view and
     #: unoccluded; ``pixels``: the paper's ID-buffer rule alone (docs/planning.md).
     visibility: str = _opt("surface", "what counts as seen: surface | pixels")
@@ -60,7 +68,8 @@ class JobSpec:
     rcc: float = _opt(1.0, "relative coverage criterion in (0, 1]", "fraction of coverable area")
     #: The exact solver stops at it with its best plan and bound; the agents stop training at it
     #: and plan with what they learned (the plan records the episodes done).
-    time_limit: float = _opt(60.0, "time limit of planning: exact, best, the agents' training", "seconds")
+    time_limit: float = _opt(registry.TIME_LIMIT_S, "time limit of planning: exact, best, the agents' training",
+                             "seconds")
     #: Training episodes of the learning agents; ``None``: the agent default (the paper's 100,000).
     episodes: int | None = _opt(None, "training episodes of the agents (unset: 100000)")
     seed: int = _opt(0, "random seed of the agents")
@@ -75,7 +84,7 @@ class JobSpec:
     #: best only. Faces seen by fewer candidates need all of them (the plan's trace counts them).
     views_per_face: int = _opt(1, "views each face needs (greedy, exact, best)")
     #: ``best``: states kept per depth by its beam search over λ sequences.
-    beam_width: int = _opt(8, "beam width of --method best's search over λ sequences")
+    beam_width: int = _opt(registry.BEAM_WIDTH, "beam width of --method best's search over λ sequences")
     #: Order the selected views into a short tour (docs/flights.md); implied by ``tour_start`` and
     #: ``max_flight_length``.
     tour: bool = _opt(False, "order the views into a short tour over the camera positions")

@@ -36,7 +36,6 @@ from .record import RCC_TOLERANCE, Plan, meets
 
 #: Share of the time limit the heuristics may use before the exact solver gets the rest.
 HEURISTIC_SHARE = 0.35
-BEAM_WIDTH = 8
 #: The branch and bound is skipped when its pairwise overlaps (sum over face classes of the squared
 #: number of views seeing them) would cost more than this many steps: many candidates on a big mesh.
 BRANCH_MAX_PAIR_STEPS = 4e9
@@ -258,7 +257,7 @@ def _pair_steps(instance: Instance) -> float:
     return float((seen_by**2).sum())
 
 
-def plan_best(instance: Instance, rcc: float, time_limit: float = 60.0, beam_width: int = BEAM_WIDTH,
+def plan_best(instance: Instance, rcc: float, time_limit: float, beam_width: int,
               progress: Callable[[dict], None] | None = None) -> Plan:
     """The smallest plan the portfolio finds within ``time_limit`` seconds, with a proven bound."""
     t0 = time.perf_counter()

@@ -209,7 +209,7 @@ class ExactResult:
     stats: dict
 
 
-def solve(instance: Instance, rcc: float, time_limit: float = 60.0, warm_start: list[int] | None = None,
+def solve(instance: Instance, rcc: float, time_limit: float, warm_start: list[int] | None = None,
           threads: int | None = None, deadline: float | None = None, k: int = 1,
           stop: Callable[[], bool] | None = None, lp_only: bool = False) -> ExactResult:
     """Minimum views reaching the RCC; the best plan found, its proven lower bound, the LP bound.

@@ -44,7 +44,7 @@ def short_faces(instance: Instance, k: int) -> int:
     return int(((n > 0) & (n < k)).sum())
 
 
-def plan_k(instance: Instance, method: str, rcc: float, k: int, time_limit: float = 60.0) -> Plan:
+def plan_k(instance: Instance, method: str, rcc: float, k: int, time_limit: float) -> Plan:
     """``greedy``, ``exact`` or ``best`` (greedy, pruned, then exact warm-started) with k views per face."""
     from . import exact
 
