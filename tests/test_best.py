@@ -104,7 +104,7 @@ def test_implied_rows_match_brute_force(seed):
     import numpy as np
     import scipy.sparse as sp
 
-    from viewplan.planners.exact import _dominated_rows
+    from viewplan.planners.reductions import _dominated_rows
 
     rng = np.random.default_rng(seed)
     n_cols = 70 + 40 * seed  # more than one 64-bit word

@@ -26,10 +26,10 @@ def test_exact_agrees_with_brute_force(seed, rcc):
 @pytest.mark.parametrize("k", [1, 2])
 def test_partial_cover_forces_heavy_classes_and_stays_exact(seed, rcc, k):
     # classes of a few faces outweigh a 3-5% slack: forced, with the classes they imply dropped
-    from viewplan.planners import exact
+    from viewplan.planners import reductions
 
     inst = random_instance(seed, views=10)
-    stats = exact.reduce(inst, rcc, k=k).stats
+    stats = reductions.reduce(inst, rcc, k=k).stats
     assert stats["forced_rows"] > 0 and stats["rows_covered_with_forced"] > 0
     p = methods.plan(inst, "exact", rcc, views_per_face=k)
     assert p.optimal and p.n_views == p.lower_bound == brute_force(inst, rcc, k)

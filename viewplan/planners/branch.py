@@ -43,8 +43,8 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from ..coverage import Instance
-from . import exact
 from .record import RCC_TOLERANCE
+from .reductions import merge_identical
 
 FOUND, NONE, STOPPED = 1, 0, -1
 #: Subgradient steps of the Lagrangian bound (:func:`_lagrange`, below RCC 1) at a node with m
@@ -54,7 +54,7 @@ LAG_STEPS = np.array([0, 0, 0, 5, 12, 12, 12, 12, 12], dtype=np.int64)
 #: the best one (docs/planning.md has the measurements).
 LAG_RESTEPS = 3
 #: Polyak's steps aim this share of the total below the need; the direction keeps LAG_BETA of the
-#: last one (2-4x fewer steps than plain subgradients); a bound prunes only when below the need by
+#: last one (fewer steps than plain subgradients, docs/planning.md); a bound prunes only below the need by
 #: LAG_EPS of the total (float sums of at most a few 10^5 terms err by far less).
 LAG_AIM, LAG_BETA, LAG_EPS = 0.002, 0.3, 1e-9
 #: Steps of `_pair_overlaps` (a class seen by d views costs d^2) per second, measured at about 1e9.
@@ -109,7 +109,7 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     RCC) and build the search's arrays; None when ``stop[0]`` was set meanwhile."""
     faces = np.flatnonzero(instance.coverable)
     rows = instance.seen_csc[:, faces].T.tocsr()
-    rows, areas, _ = exact._merge_identical(rows, instance.mesh.face_areas[faces])
+    rows, areas, _ = merge_identical(rows, instance.mesh.face_areas[faces])
     w = np.maximum(1, np.floor(areas * (2.0**52 / areas.sum()))).astype(np.int64)  # a sliver still counts
     views = np.arange(instance.n_views)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
@@ -234,7 +234,7 @@ def _drop_dominated(rows: sp.csr_matrix, w: np.ndarray, views: np.ndarray, stop:
     if keep.all():
         return rows, w, views, overlap, own
     # a kept view sees all or none of the classes merged here, so its own weight is unchanged
-    rows, merged, _ = exact._merge_identical(rows[:, keep], w.astype(np.float64))
+    rows, merged, _ = merge_identical(rows[:, keep], w.astype(np.float64))
     return rows, np.rint(merged).astype(np.int64), views[keep], overlap[np.ix_(keep, keep)], own[keep]
 
 
