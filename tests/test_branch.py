@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 
 from viewplan.planners import branch, coverage_of, meets
+from viewplan.planners.branch.lagrange import child_bound, lagrange
+from viewplan.planners.branch.order import ratio_order
 
 from .helpers import brute_force, instance_from_quads, random_instance
 
@@ -153,7 +155,7 @@ def test_classes_are_taken_by_weight_per_view_not_listed_yet():
     # (rarest first would take 0 and 2 before 1)
     cv = np.array([0, 1, 3, 4]), np.array([0, 1, 2, 1])
     vc = np.array([0, 1, 3, 4]), np.array([0, 1, 2, 1])
-    order = branch._ratio_order(vc[0], vc[1], cv[0], cv[1], np.array([1.0, 10.0, 1.0]), 3)
+    order = ratio_order(vc[0], vc[1], cv[0], cv[1], np.array([1.0, 10.0, 1.0]), 3)
     assert order.tolist() == [1, 2, 0]
 
 
@@ -349,9 +351,9 @@ def _lp_added(seen, wf, uncovered, excluded, m):
 def _bound(csr, wf, uncovered, excluded, m, steps, target, theta):
     n_rows, n_views = len(wf), len(excluded)
     price, best_price, best_theta = np.zeros(n_views), np.zeros(n_views), np.zeros(n_rows)
-    f, base = branch._lagrange(theta, uncovered, len(uncovered), wf, excluded, m, steps, target, *csr, price,
-                               best_price, best_theta, np.zeros(n_rows, dtype=np.int64), np.zeros(n_rows),
-                               np.zeros(m, dtype=np.int64), np.zeros(m))
+    f, base = lagrange(theta, uncovered, len(uncovered), wf, excluded, m, steps, target, *csr, price,
+                       best_price, best_theta, np.zeros(n_rows, dtype=np.int64), np.zeros(n_rows),
+                       np.zeros(m, dtype=np.int64), np.zeros(m))
     return f, base, best_price, best_theta
 
 
@@ -385,7 +387,7 @@ def test_a_childs_bound_by_its_parents_prices_is_above_what_its_views_add(seed):
     cnt = np.ones(len(wf), dtype=np.int32)
     cnt[uncovered] = 0
     for c in np.flatnonzero(excluded == 0):
-        b = branch._child_bound(c, m, base, price, theta, wf, cnt, excluded, *csr, np.zeros(len(excluded)),
-                                np.zeros(m, dtype=np.int64), np.zeros(m))
+        b = child_bound(c, m, base, price, theta, wf, cnt, excluded, *csr, np.zeros(len(excluded)),
+                        np.zeros(m, dtype=np.int64), np.zeros(m))
         assert b >= _most_added(seen, wf, uncovered, excluded, m - 1, chosen=(c,)) - 1e-12
         assert b <= f + 1e-12  # never above the node's own
