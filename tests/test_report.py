@@ -90,3 +90,17 @@ def test_fig6_pairs_each_visited_state_with_its_return():
     assert -len(views) in act and policy_value(agent, first) in est
     assert np.all(act <= -1) and len(est) == len(act) >= len(agent.env.starts)
     assert np.corrcoef(est, act)[0, 1] > 0.5  # a trained value tracks the return
+
+
+def test_a_report_spec_checks_its_fields():
+    from viewplan.errors import InvalidInputError
+    from viewplan.report.settings import ReportSpec
+
+    assert ReportSpec().base.cameras == "sphere:300" and "td:paper" in ReportSpec().methods
+    ReportSpec(methods=("lambda-greedy:0.5", "td:paper"))
+    for bad, field in (({"methods": ("greedy:paper",)}, "method"), ({"methods": ("nope",)}, "method"),
+                       ({"fig8_rccs": (1.5,)}, "rcc"), ({"fig8_episodes": -1}, "fig8_episodes"),
+                       ({"fig8_time_limit": 0}, "fig8_time_limit")):
+        with pytest.raises(InvalidInputError) as err:
+            ReportSpec(**bad)
+        assert err.value.field == field

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import fields
+from dataclasses import MISSING, fields
 from importlib.metadata import entry_points
 from pathlib import Path
 
@@ -229,12 +229,17 @@ def cmd_export(args) -> int:
 
 def cmd_report(args) -> int:
     from .report import experiments
+    from .report.settings import ReportSpec, episodes_for
 
+    spec = ReportSpec(base=spec_from_args(args, visibility_only=True), methods=tuple(args.methods),
+                      paper_rcc=args.paper_rcc, episodes_for=episodes_for(args.episodes_for),
+                      fig8_rccs=tuple(args.fig8_rccs), fig8_episodes=args.fig8_episodes,
+                      fig8_time_limit=args.fig8_time_limit)
     if args.from_results:
-        return experiments.merge(args)
+        return experiments.merge(args.from_results, args.out, spec.methods)
     if not args.inputs:
         raise InvalidInputError("give mesh files or folders, or --from-results", "inputs")
-    return experiments.run(args)
+    return experiments.run(spec, args.inputs, args.out, args.resume, args.ray)
 
 
 def cmd_bench(args) -> int:
@@ -245,7 +250,7 @@ def cmd_bench(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import waypoints
-    from .report.settings import FIG8_RCCS, REPORT_DEFAULTS, TABLE_METHODS
+    from .report.settings import REPORT_DEFAULTS, ReportSpec
 
     parser = argparse.ArgumentParser(prog="viewplan", description="Rendering-based view planning (Kaba et al. 2017)")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -295,20 +300,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("report", help="Table 1 and Figures 5, 7, 8 of the paper on a set of meshes")
+    report = {f.name: f.default for f in fields(ReportSpec) if f.default is not MISSING}
     p.add_argument("inputs", nargs="*", help="mesh files or folders of meshes")
     p.add_argument("--out", required=True)
     p.add_argument("--from-results", nargs="+", default=None, metavar="RESULTS_JSON",
                    help="only rebuild table and figures from earlier runs' results.json")
     add_spec_options(p, VISIBILITY_OPTIONS + ("rcc", "episodes", "seed", "time_limit"), **REPORT_DEFAULTS)
-    p.add_argument("--methods", nargs="+", default=list(TABLE_METHODS),
+    p.add_argument("--methods", nargs="+", default=list(report["methods"]),
                    help="planning methods; AGENT:paper plans with the paper's protocol")
     p.add_argument("--paper-rcc", action="store_true",
                    help="RCC 0.99 for the paper's first group of objects, 1.0 for the rest (MANIFEST.tsv 'object')")
     p.add_argument("--episodes-for", nargs="*", default=[], metavar="NAME=N",
                    help="episodes per agent on the mesh of that file stem (others: --episodes)")
-    p.add_argument("--fig8-rccs", type=float, nargs="*", default=list(FIG8_RCCS))
-    p.add_argument("--fig8-episodes", type=int, default=300)
-    p.add_argument("--fig8-time-limit", type=float, default=10.0)
+    p.add_argument("--fig8-rccs", type=float, nargs="*", default=list(report["fig8_rccs"]),
+                   help="RCCs Figure 8 re-plans every method at")
+    p.add_argument("--fig8-episodes", type=int, default=report["fig8_episodes"],
+                   help="episodes per agent at each Figure 8 RCC")
+    p.add_argument("--fig8-time-limit", type=float, default=report["fig8_time_limit"],
+                   help="seconds of the exact solver at each Figure 8 RCC")
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="each mesh a task on a Ray cluster: host:port, auto, or local (one started here)")
     p.add_argument("--resume", action="store_true",

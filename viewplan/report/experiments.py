@@ -15,8 +15,9 @@ import numpy as np
 from .. import mesh as vm
 from .. import methods as vmethods
 from .. import pipeline, registry
-from ..errors import InvalidInputError, ViewplanError
+from ..errors import ViewplanError
 from . import pictures
+from .settings import ReportSpec, split_method
 
 LABELS = {"greedy": "Greedy", "alternating": "Alternating-λ", "sarsa": "SARSA", "watkins-q": "Watkins-Q",
           "td": "TD", "textbook-greedy": "Textbook greedy", "multistart-greedy": "Multi-start greedy",
@@ -27,14 +28,6 @@ REPORT_AGENT_TIME_LIMIT = 1e7  # seconds: no limit in practice
 #: column of a ``MANIFEST.tsv`` beside the meshes (``--paper-rcc``).
 PAPER_RCC_099 = {"mountains", "yosemite_valley", "wind_turbine", "skull", "statue_of_liberty", "engine_block",
                  "knot", "plane"}
-
-
-def split_method(key: str) -> tuple[str, str]:
-    """A report method key -> (planning method, agents' protocol): ``td:paper`` -> (``td``, ``paper``)."""
-    name, _, protocol = key.partition(":")
-    if protocol == "paper" and name in registry.AGENTS:
-        return name, "paper"
-    return key, "product"
 
 
 def paper_rcc(path: Path, default: float) -> float:
@@ -50,18 +43,6 @@ def paper_rcc(path: Path, default: float) -> float:
                 if len(row) > max(i, j) and row[i] == path.name:
                     return 0.99 if row[j] in PAPER_RCC_099 else 1.0
     return default
-
-
-def episodes_for(items) -> dict[str, int]:
-    """``--episodes-for NAME=N ...`` -> {mesh name: episodes per agent}."""
-    out = {}
-    for item in items or ():
-        name, _, n = item.partition("=")
-        if not name or not n.isdigit():
-            raise InvalidInputError(f"expected NAME=EPISODES (a mesh file's stem and a count >= 0), got {item!r}",
-                                    "episodes_for")
-        out[name] = int(n)
-    return out
 
 
 @dataclass
@@ -99,14 +80,11 @@ def expand(inputs) -> list[Path]:
     return out
 
 
-def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
+def run_mesh(path: Path, spec: ReportSpec, log) -> tuple[MeshResult, dict | None]:
     """All methods on one mesh; returns the numbers and what the pictures need."""
-    from ..spec import spec_from_args
-
     res = MeshResult(path.stem)
-    rcc = paper_rcc(path, args.rcc) if getattr(args, "paper_rcc", False) else args.rcc
-    episodes = episodes_for(getattr(args, "episodes_for", None)).get(path.stem, args.episodes)
-    base = spec_from_args(args, mesh=path, visibility_only=True, rcc=rcc, episodes=episodes)
+    rcc = paper_rcc(path, spec.base.rcc) if spec.paper_rcc else spec.base.rcc
+    base = spec.base.replace(mesh=path, visibility_only=True, rcc=rcc, episodes=spec.episodes(path.stem))
     res.rcc, res.visibility, res.episodes = rcc, base.visibility, base.episodes
     try:
         vis = pipeline.visibility(base, log.views(path.stem))
@@ -116,13 +94,13 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
     mesh, cams = vis.mesh, vis.cameras
     res.candidates, res.faces = len(cams), mesh.n_faces
     plans, agents, trained = {}, {}, {}
-    for method in args.methods:
+    for method in spec.methods:
         log.status(f"{path.stem}: {method}")
         name, protocol = split_method(method)
         # agents train their whole episode budget here; --time-limit is the exact solver's
         limit = REPORT_AGENT_TIME_LIMIT if name in registry.AGENTS else base.time_limit
-        spec = base.replace(method=name, protocol=protocol, visibility_only=False, time_limit=limit)
-        p, agent = _plan(spec, vis, trained, log.episode(method) if name in registry.AGENTS else None)
+        row = base.replace(method=name, protocol=protocol, visibility_only=False, time_limit=limit)
+        p, agent = _plan(row, vis, trained, log.episode(method) if name in registry.AGENTS else None)
         plans[method] = p
         res.views[method], res.seconds[method] = p.n_views, p.seconds
         if name in registry.AGENTS:
@@ -133,18 +111,18 @@ def run_mesh(path: Path, args, log) -> tuple[MeshResult, dict | None]:
             agents[method] = agent
         if method == "exact":
             res.lower_bound, res.lp_bound, res.optimal = p.lower_bound, p.lp_bound, p.optimal
-    for rcc in args.fig8_rccs:
+    for rcc in spec.fig8_rccs:
         row, trained = {}, {}
-        for method in args.methods:
+        for method in spec.methods:
             if rcc == res.rcc:
                 row[method] = res.views[method]
                 continue
             log.status(f"{path.stem}: {method} at RCC {rcc}")
             name, protocol = split_method(method)
-            limit = REPORT_AGENT_TIME_LIMIT if name in registry.AGENTS else args.fig8_time_limit
-            spec = base.replace(method=name, protocol=protocol, rcc=rcc, visibility_only=False,
-                                episodes=args.fig8_episodes, time_limit=limit)
-            row[method] = _plan(spec, vis, trained)[0].n_views
+            limit = REPORT_AGENT_TIME_LIMIT if name in registry.AGENTS else spec.fig8_time_limit
+            job = base.replace(method=name, protocol=protocol, rcc=rcc, visibility_only=False,
+                               episodes=spec.fig8_episodes, time_limit=limit)
+            row[method] = _plan(job, vis, trained)[0].n_views
         res.by_rcc[rcc] = row
     best = min(plans.values(), key=lambda p: p.n_views)
     return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy"), "agents": agents}
@@ -164,13 +142,13 @@ def _plan(spec, vis, trained: dict, progress=None):
     return run.plan, run.agent
 
 
-def report_one(path: str, args, log=None) -> tuple[dict, dict[str, bytes]]:
+def report_one(path: str, spec: ReportSpec, log=None) -> tuple[dict, dict[str, bytes]]:
     """One mesh of the report as a plain function an executor can ship (a Ray task): its record
     (the fields of :class:`MeshResult`) and its pictures, ``file name -> bytes``. ``log``: progress
     bars here (none in a task)."""
     import tempfile
 
-    res, ctx = run_mesh(Path(path), args, log or Quiet())
+    res, ctx = run_mesh(Path(path), spec, log or Quiet())
     files = {}
     if ctx is not None:
         with tempfile.TemporaryDirectory(prefix="vpreport-") as tmp:
@@ -339,27 +317,27 @@ class Log:
         self.bar.close()
 
 
-def run(args) -> int:
-    out = Path(args.out)
+def run(spec: ReportSpec, inputs, out, resume: bool = False, ray: str | None = None) -> int:
+    """The report of ``spec`` on the meshes of ``inputs`` (files and folders) into folder ``out``;
+    ``resume`` keeps the meshes already in ``out/results.json``; ``ray``: each mesh a task on that
+    cluster (``host:port``, ``auto`` or ``local``)."""
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = expand(args.inputs)
-    for m in args.methods:
-        registry.parse(split_method(m)[0])
-    episodes_for(getattr(args, "episodes_for", None))
+    paths = expand(inputs)
     start = time.perf_counter()
     results = []
-    if getattr(args, "resume", False) and (out / "results.json").exists():  # keep the meshes already done
+    if resume and (out / "results.json").exists():  # keep the meshes already done
         kept = {r.name: r for r in load_results(out / "results.json") if not r.error}
         results = [(k, kept[path.stem]) for k, path in enumerate(paths) if path.stem in kept]
         print(f"report: {len(results)} of {len(paths)} meshes already in {out / 'results.json'}", file=sys.stderr)
     todo = [k for k in range(len(paths)) if k not in {i for i, _ in results}]
     log = Log(len(todo))
-    if getattr(args, "ray", None):  # each mesh a task; its pictures come back as bytes
+    if ray:  # each mesh a task; its pictures come back as bytes
         from ..batch import executor_for
 
-        tasks = executor_for(args.ray).map(report_one, [(str(paths[k]), args) for k in todo])
+        tasks = executor_for(ray).map(report_one, [(str(paths[k]), spec) for k in todo])
     else:
-        tasks = ((i, report_one(str(paths[k]), args, log)) for i, k in enumerate(todo))
+        tasks = ((i, report_one(str(paths[k]), spec, log)) for i, k in enumerate(todo))
     for i, (record, files) in tasks:
         k = todo[i]
         res = MeshResult(**record)
@@ -373,35 +351,36 @@ def run(args) -> int:
         # rewritten after every mesh, so an interrupted run still leaves a usable report
         done = [r for _, r in results]
         write_results(out, done)
-        write_table(out, done, args.methods)
-        write_figures(out, done, args.methods)
+        write_table(out, done, spec.methods)
+        write_figures(out, done, spec.methods)
         log.bar.update(1)
     log.close()
     results = [r for _, r in results]
     meta = {"command": " ".join(["viewplan", *sys.argv[1:]]), "seconds": time.perf_counter() - start,
             "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}",
-            "episodes": args.episodes, "rcc": args.rcc, "cameras": args.cameras,
-            "resolution": f"{args.width}x{args.height}", "time_limit": args.time_limit}
+            "episodes": spec.base.episodes, "rcc": spec.base.rcc, "cameras": spec.base.cameras,
+            "resolution": f"{spec.base.width}x{spec.base.height}", "time_limit": spec.base.time_limit}
     (out / "run.json").write_text(json.dumps(meta, indent=1))
     print(f"report: {len(results)} meshes ({sum(1 for r in results if r.error)} skipped) in {meta['seconds']:.0f} s "
           f"-> {out}/table.md")
     return 0
 
 
-def merge(args) -> int:
-    """Rebuild table and figures from saved ``results.json`` files (e.g. of runs split across cores)."""
-    out = Path(args.out)
+def merge(from_results, out, methods) -> int:
+    """Rebuild table and figures in folder ``out`` from saved ``results.json`` files (e.g. of runs
+    split across cores), with the table rows ``methods``."""
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, seen = [], set()
-    for path in args.from_results:
+    for path in from_results:
         for r in load_results(path):
             if r.name not in seen:
                 seen.add(r.name)
                 results.append(r)
     write_results(out, results)
-    write_table(out, results, args.methods)
-    write_figures(out, results, args.methods)
-    print(f"report: merged {len(results)} meshes from {len(args.from_results)} files -> {out}/table.md")
+    write_table(out, results, methods)
+    write_figures(out, results, methods)
+    print(f"report: merged {len(results)} meshes from {len(from_results)} files -> {out}/table.md")
     return 0
 
 
