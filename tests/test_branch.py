@@ -143,7 +143,7 @@ def test_recover_finds_a_smaller_plan_exactly_when_some_swap_has_one(seed, rcc):
             reaches([v for v in plan if v not in drop] + list(new))
             for drop in itertools.combinations(plan, remove)
             for new in itertools.combinations(range(inst.n_views), remove - 1))
-        found = branch.recover(problem, plan, rcc, remove, float("inf"))
+        found = branch.replace_views(problem, plan, rcc, remove, float("inf"))
         assert (found is not None) == expected
         if found is not None:
             assert len(set(found)) == len(found) < len(plan) and meets(coverage_of(inst, found), rcc)

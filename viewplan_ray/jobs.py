@@ -153,4 +153,4 @@ class RayManager(threading.Thread):
         for ref, _ in self._running.values():
             self._ray.cancel(ref, force=True)
         self._running.clear()
-        self.store.recover(graceful=True)
+        self.store.requeue_running(graceful=True)

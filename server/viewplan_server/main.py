@@ -76,7 +76,7 @@ def create_server(address: str = "127.0.0.1:0", config: ServerConfig | None = No
     store.clear_uploads()
     for job_id, spec in store.without_replies():  # jobs of a data dir from before replies were stored
         store.set_replies(job_id, convert.replies(convert.StoredJob.from_dict(spec)))
-    recovered = store.recover()
+    recovered = store.requeue_running()
     if config.ray:
         manager = _manager("ray")(store, config.ray, config.workers)
     else:

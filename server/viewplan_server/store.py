@@ -323,7 +323,7 @@ class Store:
 
     def requeue(self, job_id: str, cause: str) -> None:
         """A running job whose worker was lost (``cause``) ends or goes back to the queue, as after
-        a crash (:meth:`recover`): the attempt counts."""
+        a crash (:meth:`requeue_running`): the attempt counts."""
         with self._connect() as db:
             db.execute("BEGIN IMMEDIATE")
             row = db.execute("SELECT id, attempts, cancel FROM jobs WHERE id = ? AND state = ?",
@@ -332,7 +332,7 @@ class Store:
                 _interrupted(db, row, cause)
             db.execute("COMMIT")
 
-    def recover(self, graceful: bool = False) -> list[str]:
+    def requeue_running(self, graceful: bool = False) -> list[str]:
         """Running jobs go back to the queue. After a crash an attempt counts, and a job fails after
         MAX_ATTEMPTS; a graceful stop (SIGTERM) does not count it."""
         notes = []

@@ -153,4 +153,4 @@ class Manager(threading.Thread):
             proc.kill()
             proc.join()
         self._running.clear()
-        self.store.recover(graceful=True)
+        self.store.requeue_running(graceful=True)

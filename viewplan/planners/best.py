@@ -6,7 +6,7 @@ Components, cheapest first, each seeing the deadline:
 2. a beam search over λ sequences (the paper's action space, Λ = {0, 1}) from the best starts;
 3. multistart greedy (NBV(0) from every single-view start);
 4. local search on the best plan: drop redundant views, replace any two views by one, then
-   re-cover after removing three or four (:func:`recover`);
+   re-cover after removing three or four (:func:`cover_with_fewer`);
 5. the exact solver (:mod:`.exact`), warm-started with the best plan, for the rest of the time;
    below RCC 1, while the branch and bound's search is within :data:`FAR_GAP` views of the plan,
    this thread first works on that search beside it (the two share its subtrees).
@@ -183,20 +183,20 @@ def two_for_one(instance: Instance, views: list[int], rcc: float, deadline: floa
     return views
 
 
-#: Views removed at a time by :func:`recover` (each replaced by one fewer), smallest first.
+#: Views removed at a time by :func:`cover_with_fewer` (each replaced by one fewer), smallest first.
 RECOVER_SIZES = (3, 4)
 
 
-def recover(instance: Instance, problem: branch.Problem, views: list[int], rcc: float, deadline: float,
-            stop: np.ndarray) -> list[int]:
+def cover_with_fewer(instance: Instance, problem: branch.Problem, views: list[int], rcc: float,
+                     deadline: float, stop: np.ndarray) -> list[int]:
     """Re-cover after removing k: while some k views of the plan (k in :data:`RECOVER_SIZES`) can
-    be replaced by k - 1 (:func:`branch.recover`, an exact search per subset), take that plan."""
+    be replaced by k - 1 (:func:`branch.replace_views`, an exact search per subset), take that plan."""
     views = list(views)
     improved = True
     while improved and time.perf_counter() < deadline:
         improved = False
         for remove in RECOVER_SIZES:
-            found = branch.recover(problem, views, rcc, remove, deadline, stop)
+            found = branch.replace_views(problem, views, rcc, remove, deadline, stop)
             if found and meets(coverage_of(instance, found), rcc):  # it has at most len(views) - 1
                 views, improved = found, True
                 break
@@ -315,7 +315,7 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
              ("multistart-greedy", lambda: multistart(instance, rcc, heuristic_deadline)),
              ("+prune", lambda: prune(instance, best.views, rcc)),
              ("+swap", lambda: two_for_one(instance, best.views, rcc, heuristic_deadline)),
-             ("+recover", lambda: recover(instance, best.problem, best.views, rcc, heuristic_deadline, stop)
+             ("+recover", lambda: cover_with_fewer(instance, best.problem, best.views, rcc, heuristic_deadline, stop)
               if best.problem is not None else None)]
     for name, step in steps:
         if best.proven():  # one view always is a proven optimum: nothing can beat it

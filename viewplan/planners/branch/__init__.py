@@ -30,6 +30,6 @@ their rounding. Plans it finds are re-checked in floats.
 """
 
 from .problem import Problem, prepare
-from .search import FOUND, NONE, STOPPED, Search, recover, search
+from .search import FOUND, NONE, STOPPED, Search, replace_views, search
 
-__all__ = ["FOUND", "NONE", "STOPPED", "Problem", "Search", "prepare", "recover", "search"]
+__all__ = ["FOUND", "NONE", "STOPPED", "Problem", "Search", "prepare", "replace_views", "search"]

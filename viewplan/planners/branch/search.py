@@ -1,5 +1,5 @@
 """The search itself: the depth-first kernel, the threaded :class:`Search` that shares its units
-between workers, and :func:`recover` (re-cover a plan with one view fewer)."""
+between workers, and :func:`replace_views` (a plan with one view fewer by local search)."""
 
 from __future__ import annotations
 
@@ -112,8 +112,8 @@ class Search:
 
 
 
-def recover(problem: Problem, views, rcc: float, remove: int, deadline: float,
-            stop: np.ndarray | None = None) -> list[int] | None:
+def replace_views(problem: Problem, views, rcc: float, remove: int, deadline: float,
+                  stop: np.ndarray | None = None) -> list[int] | None:
     """Local search by the search itself: some ``remove`` views of the plan ``views`` (original
     indices) replaced by ``remove - 1`` others. For each such subset, in order, the search asks
     whether ``remove - 1`` views cover what the rest of the plan leaves short of the RCC, over
