@@ -138,7 +138,7 @@ def td_box(env, theta, h, episodes, seed):
 def test_agents_follow_their_algorithm_box(method, box):
     inst = random_instance(5, views=9)
     episodes, h = 25, 6
-    config = Config(episodes=episodes, hidden=h, trace=MU, learning_rate=ALPHA, epsilon=EPS,
+    config = Config(episodes=episodes, hidden=h, trace_decay=MU, learning_rate=ALPHA, epsilon=EPS,
                     explore_episodes=episodes, seed=3)
     agent = planning.make_agent(inst, method, 1.0, config)
     agent.net.theta += np.random.default_rng(0).normal(0, 0.5, agent.net.theta.shape)  # not near zero

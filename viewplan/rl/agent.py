@@ -17,7 +17,7 @@ class Config:
 
     episodes: int = 100_000
     hidden: int = 200
-    trace: float = 0.5  # μ_e, the eligibility factor
+    trace_decay: float = 0.5  # μ_e, the factor eligibility traces decay by each step
     learning_rate: float = 0.01  # α
     epsilon: float = 0.1  # exploration probability while exploring
     explore_episodes: int | None = None  # None: half the episodes for Watkins-Q, none for SARSA and TD

@@ -26,6 +26,6 @@ class Sarsa(Agent):
             a_next, _ = self.epsilon_greedy(s_next)  # on-policy: the action actually taken next
             delta += self.q(s_next, a_next)  # δ <- δ + q(s', a')
             e.apply(cfg.learning_rate * delta)
-            e.decay(cfg.trace)  # always decay, never cut
+            e.decay(cfg.trace_decay)  # always decay, never cut
             s, a = s_next, a_next
         self.finish_episode(views, lambdas)

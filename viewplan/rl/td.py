@@ -39,5 +39,5 @@ class TD(Agent):
             s = s_next
             delta += value  # δ <- δ + v(s), the value just compared (θ has not changed since)
             e.apply(cfg.learning_rate * delta)
-            e.decay(cfg.trace)  # e <- μ_e e
+            e.decay(cfg.trace_decay)  # e <- μ_e e
         self.finish_episode(views, lambdas)

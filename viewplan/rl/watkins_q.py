@@ -33,5 +33,5 @@ class WatkinsQ(Agent):
             if explored:
                 e.reset()  # exploratory action: cut the trace (Watkins)
             else:
-                e.decay(cfg.trace)  # e <- μ_e e
+                e.decay(cfg.trace_decay)  # e <- μ_e e
         self.finish_episode(views, lambdas)
