@@ -162,7 +162,7 @@ def test_no_import_cycles():
 LAYERS = [
     ("viewplan.errors", "viewplan.checks", "viewplan._kernels", "viewplan._surface"),
     ("viewplan.mesh", "viewplan.registry", "viewplan.rules", "viewplan.tour", "viewplan.waypoints"),
-    ("viewplan.cameras",),
+    ("viewplan.cameras", "viewplan.scene"),
     ("viewplan.spec", "viewplan.coverage", "viewplan.render"),
     ("viewplan.visibility", "viewplan.planners", "viewplan.rl"),
     ("viewplan.methods", "viewplan.report.pictures"),

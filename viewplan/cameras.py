@@ -30,7 +30,7 @@ MAX_IMAGE_SIDE = 8192
 MIN_YFOV_DEG, MAX_YFOV_DEG = 0.01, 179.9
 #: Largest coordinate magnitude and clip distance, in mesh units (float32 GL keeps them finite).
 MAX_COORD, MIN_ZNEAR, MAX_ZFAR = 1e9, 1e-9, 1e12
-GENERATORS = ("sphere", "hemisphere", "surface")
+GENERATORS = ("sphere", "hemisphere", "surface", "orbit")
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,14 +177,18 @@ def fibonacci_sphere(n: int) -> np.ndarray:
 
 
 def generate(spec: str, mesh: Mesh, width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT,
-             yfov_deg: float = DEFAULT_YFOV_DEG) -> Cameras:
-    """Candidate cameras from a spec: ``sphere:N``, ``hemisphere:N``, ``surface:N`` or a JSON path.
+             yfov_deg: float = DEFAULT_YFOV_DEG, up=(0.0, 0.0, 1.0), floor: float | None = None) -> Cameras:
+    """Candidate cameras from a spec: ``sphere:N``, ``hemisphere:N``, ``orbit:RINGSxN``,
+    ``surface:N`` or a JSON path.
 
     ``sphere``/``hemisphere`` place cameras on a sphere around the bounding sphere (the
-    hemisphere is the +z half, for terrain) at the distance where the object fills the
-    view, looking at its centre. ``surface`` stands off along the normals of N area-weighted
-    sampled faces (seed 0) and looks back at them; normals are flipped to point away from
-    the mesh centre, since real meshes have unreliable winding.
+    hemisphere is the half above the centre along ``up``, for terrain) at the distance where the
+    object fills the view, looking at its centre. ``orbit`` flies RINGS rings of N views about the
+    ``up`` axis through the centre at that distance, as a structure scan does: from level with the
+    centre, or from height ``floor`` along ``up`` when that is higher, up to 60 degrees above the
+    horizon, each view looking at the centre with its image upright. ``surface`` stands off along
+    the normals of N area-weighted sampled faces (seed 0) and looks back at them; normals are
+    flipped to point away from the mesh centre, since real meshes have unreliable winding.
     """
     if spec.partition(":")[0] not in GENERATORS and Path(spec).suffix.lower() == ".json":
         return load_json(spec)
@@ -205,20 +209,41 @@ def generate(spec: str, mesh: Mesh, width: int = DEFAULT_WIDTH, height: int = DE
         pos = mesh.face_centers[faces] + standoff * normal
         return make(pos, -normal, yfov=yfov, znear=1e-3 * radius, zfar=standoff + 2.5 * radius,
                     width=width, height=height)
-    dirs = fibonacci_sphere(2 * n if kind == "hemisphere" else n)
-    if kind == "hemisphere":
-        dirs = dirs[dirs[:, 2] > 0][:n]
+    up = np.asarray(up, dtype=np.float64)
     fov = min(yfov, 2.0 * np.arctan(np.tan(0.5 * yfov) * width / height))
     dist = 1.05 * radius / np.sin(0.5 * fov)
-    return make(center + dist * dirs, -dirs, yfov=yfov, znear=max(dist - radius, 1e-3 * radius) * 0.5,
+    cam_up = None
+    if kind == "orbit":
+        rings, per_ring = (int(x) for x in spec.partition(":")[2].split("x"))
+        lowest = 0.0 if floor is None else np.arcsin(np.clip((floor - center @ up) / dist, -1.0, 1.0))
+        lowest = min(max(lowest, 0.0), np.radians(ORBIT_TOP_DEG))
+        elevation = lowest + (np.arange(rings) + 0.5) * (np.radians(ORBIT_TOP_DEG) - lowest) / rings
+        a = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(up, a)
+        az = 2 * np.pi * (np.arange(per_ring)[None, :] + 0.5 * (np.arange(rings)[:, None] % 2)) / per_ring
+        e = elevation[:, None]
+        dirs = ((np.cos(e) * np.cos(az))[..., None] * a + (np.cos(e) * np.sin(az))[..., None] * b
+                + np.sin(e)[..., None] * up).reshape(-1, 3)
+        cam_up = np.tile(up, (len(dirs), 1))
+    else:
+        dirs = fibonacci_sphere(2 * n if kind == "hemisphere" else n)
+        if kind == "hemisphere":
+            dirs = dirs[dirs @ up > 0][:n]
+    return make(center + dist * dirs, -dirs, cam_up, yfov=yfov, znear=max(dist - radius, 1e-3 * radius) * 0.5,
                 zfar=(dist + radius) * 1.01, width=width, height=height)
 
 
-_GENERATOR = re.compile(r"(sphere|hemisphere|surface):([0-9]{1,9})")
+#: Elevation of the top ring of ``orbit:RINGSxN``, in degrees above the horizon.
+ORBIT_TOP_DEG = 60.0
+
+
+_GENERATOR = re.compile(r"(sphere|hemisphere|surface):([0-9]{1,9})|(orbit):([0-9]{1,5})x([0-9]{1,9})")
 
 
 def parse_generator(spec: str) -> tuple[str, int]:
-    """``sphere:N`` | ``hemisphere:N`` | ``surface:N`` -> (kind, N), N in [1, MAX_CAMERAS].
+    """``sphere:N`` | ``hemisphere:N`` | ``surface:N`` | ``orbit:RINGSxN`` -> (kind, cameras), the
+    number of cameras in [1, MAX_CAMERAS].
 
     Raises
     ------
@@ -227,11 +252,14 @@ def parse_generator(spec: str) -> tuple[str, int]:
     """
     match = _GENERATOR.fullmatch(spec) if isinstance(spec, str) else None
     if match is None:
-        raise CameraError("expected sphere:N, hemisphere:N or surface:N (N a whole number)")
-    n = int(match.group(2))
+        raise CameraError("expected sphere:N, hemisphere:N, surface:N or orbit:RINGSxN (whole numbers)")
+    if match.group(3):
+        kind, n = "orbit", int(match.group(4)) * int(match.group(5))
+    else:
+        kind, n = match.group(1), int(match.group(2))
     if not 1 <= n <= MAX_CAMERAS:
-        raise CameraError(f"the camera count N must be in [1, {MAX_CAMERAS}], got {n}")
-    return match.group(1), n
+        raise CameraError(f"the camera count must be in [1, {MAX_CAMERAS}], got {n}")
+    return kind, n
 
 
 def load_json(path) -> Cameras:

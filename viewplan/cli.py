@@ -17,8 +17,8 @@ from pathlib import Path
 from .errors import InvalidInputError, ViewplanError
 from .spec import JobSpec, spec_from_args
 
-VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "visibility", "min_pixels", "max_range",
-                      "max_incidence_deg", "min_resolution", "jobs")
+VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "up", "ground", "min_altitude", "gimbal_pitch",
+                      "visibility", "min_pixels", "max_range", "max_incidence_deg", "min_resolution", "jobs")
 AGENT_OPTIONS = ("episodes", "seed", "model", "protocol")
 TOUR_OPTIONS = ("tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length")
 SPEC_FIELDS = {f.name: f for f in fields(JobSpec)}
@@ -50,14 +50,11 @@ def add_spec_options(p: argparse.ArgumentParser, names, **defaults) -> None:
 
 
 def point(text: str) -> tuple:
-    """``x,y,z`` -> a 3-tuple of floats."""
+    """``x,y,z`` or ``min,max`` -> a tuple of floats (the spec checks how many)."""
     try:
-        values = tuple(float(v) for v in text.split(","))
+        return tuple(float(v) for v in text.split(","))
     except ValueError:
-        values = ()
-    if len(values) != 3:
-        raise argparse.ArgumentTypeError(f"expected x,y,z (three numbers), got {text!r}")
-    return values
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
 
 
 def progress_bar(desc: str, total: int | None = None, unit: str = "view"):
@@ -118,8 +115,10 @@ def cmd_visibility(args) -> int:
     print(f"{mesh.name}: {info['faces']} faces ({info['degenerate_faces']} degenerate, never counted), "
           f"{info['border_edges']} border and {info['non_manifold_edges']} non-manifold edges")
     executor = batch.executor_for(args.ray)
+    result = None
     if executor is None:
-        vis = run_spec(spec.replace(mesh=mesh)).visibility
+        result = run_spec(spec.replace(mesh=mesh))
+        vis = result.visibility
     else:
         bars = Bars(mesh.name)
         try:
@@ -127,6 +126,8 @@ def cmd_visibility(args) -> int:
         finally:
             bars.close()
     vv.save(vis, args.out)
+    if result is not None and result.scene:
+        print(scene_line(result.scene))
     s = pipeline.coverage_summary(vis)
     print(f"{vis.mesh.name}: {s['faces']} faces, {s['views']} views ({vis.settings.mode} visibility), "
           f"{s['faces_per_view']:.0f} faces/view on average, {s['coverable_faces']} faces coverable "
@@ -144,7 +145,22 @@ def cmd_plan(args) -> int:
         print(json.dumps(result.to_dict()))
     else:
         print(summary(result.plan))
+        if result.scene:
+            print(scene_line(result.scene))
     return 0
+
+
+def scene_line(scene: dict) -> str:
+    """The scene frame and the candidates it dropped, in words."""
+    text = f"  scene: up {scene['up']} ({scene['up_source']})"
+    if scene["ground"] is not None:
+        lo, hi = scene["gimbal_pitch"]
+        text += (f", ground {scene['ground']:g}, min altitude {scene['min_altitude']:g}, gimbal pitch "
+                 f"{lo:g}..{hi:g} degrees")
+    dropped = {why.replace("_", " "): n for why, n in scene["dropped"].items() if n}
+    if dropped:
+        text += "; dropped " + ", ".join(f"{n} candidates {why}" for why, n in dropped.items())
+    return text
 
 
 def summary(p) -> str:

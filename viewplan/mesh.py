@@ -50,11 +50,15 @@ class Mesh:
     faces : (F, 3) int64, read-only
     name : str
         Display name (file stem or generator name).
+    source : str
+        The file name it was read from ('' for arrays): its format says which way is up
+        (:mod:`viewplan.scene`).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     name: str = "mesh"
+    source: str = ""
 
     @cached_property
     def hash(self) -> str:
@@ -158,7 +162,7 @@ class Mesh:
         }
 
 
-def from_arrays(vertices, faces, name: str = "mesh", max_faces: int = MAX_FACES) -> Mesh:
+def from_arrays(vertices, faces, name: str = "mesh", max_faces: int = MAX_FACES, source: str = "") -> Mesh:
     """Validate raw arrays and build a :class:`Mesh`.
 
     Parameters
@@ -201,7 +205,7 @@ def from_arrays(vertices, faces, name: str = "mesh", max_faces: int = MAX_FACES)
             f"face indices must lie in [0, {len(v) - 1}], found [{int(f.min())}, {int(f.max())}]",
             "mesh.faces",
         )
-    mesh = Mesh(frozen(v), frozen(f), name)
+    mesh = Mesh(frozen(v), frozen(f), name, source)
     if mesh.degenerate.all():
         raise MeshError("every face is degenerate (zero area)")
     return mesh
@@ -247,7 +251,7 @@ def load(path, max_faces: int = MAX_FACES, name: str | None = None) -> Mesh:
         loaded = loaded.to_mesh()
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise MeshError(f"{label} holds no triangles")
-    return from_arrays(loaded.vertices, loaded.faces, name=Path(label).stem, max_faces=max_faces)
+    return from_arrays(loaded.vertices, loaded.faces, name=Path(label).stem, max_faces=max_faces, source=label)
 
 
 def _reason(exc: Exception) -> str:

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import cameras as vc
 from . import mesh as vm
+from . import scene
 from . import visibility as vv
 from .coverage import Instance
 from .errors import Cancelled, InvalidInputError
@@ -37,6 +38,8 @@ class Result:
     plan: Plan | None = None
     agent: object | None = None  # the trained agent, when the method learns
     tour: Tour | None = None  # when the spec asks for a tour
+    #: The scene frame and the candidates it dropped (:func:`candidates`); None for a loaded matrix.
+    scene: dict | None = None
 
     @property
     def instance(self) -> Instance:
@@ -56,13 +59,15 @@ class Result:
             return {"visibility_only": True, "method": "", "views": [], "n_views": 0,
                     "n_candidates": self.visibility.n_views, "coverage": 0.0, "rcc": self.spec.rcc,
                     "coverable_faces": int(inst.coverable.sum()), "view_face_counts": counts.tolist(),
-                    **self.provenance}
+                    **self.provenance, **({"scene": self.scene} if self.scene else {})}
         center, radius = self.visibility.mesh.bounding_sphere
         d = {**self.plan.to_dict(), **self.provenance, "view_face_counts": counts[self.plan.views].tolist(),
              "view_poses": view_poses(self.visibility.cameras, self.plan.views),
              "object": {"center": center.tolist(), "radius": radius}}
         if self.tour is not None:
             d.update(self.tour.to_dict())
+        if self.scene is not None:
+            d["scene"] = self.scene
         return d
 
 
@@ -109,25 +114,45 @@ def load_mesh(spec: JobSpec) -> vm.Mesh:
     return vm.load(spec.mesh)
 
 
-def cameras_for(spec: JobSpec, mesh: vm.Mesh) -> vc.Cameras:
-    """The spec's candidate cameras: a generator, a JSON file or document, or given cameras."""
+def scene_frame(spec: JobSpec, mesh: vm.Mesh) -> scene.Frame:
+    """The spec's scene frame on ``mesh``; ``up=auto`` reads the convention of the mesh's file."""
+    source = spec.mesh if isinstance(spec.mesh, (str, Path)) else mesh.source or None
+    return scene.frame(mesh, spec.up, spec.ground, spec.min_altitude, spec.gimbal_pitch, source)
+
+
+def cameras_for(spec: JobSpec, mesh: vm.Mesh, frame: scene.Frame | None = None) -> vc.Cameras:
+    """The spec's candidate cameras: a generator (about ``frame``'s up axis, above its floor), a JSON
+    file or document, or given cameras."""
     cams = spec.cameras
     if isinstance(cams, vc.Cameras):
         return cams
     if isinstance(cams, dict):
         return vc.from_document(cams, spec.width, spec.height, spec.yfov_deg)
-    return vc.generate(str(cams), mesh, spec.width, spec.height, spec.yfov_deg)
+    if frame is None:
+        return vc.generate(str(cams), mesh, spec.width, spec.height, spec.yfov_deg)
+    return vc.generate(str(cams), mesh, spec.width, spec.height, spec.yfov_deg, frame.vector, frame.floor)
+
+
+def candidates(spec: JobSpec, mesh: vm.Mesh) -> tuple[vc.Cameras, dict]:
+    """The candidates a job renders: :func:`cameras_for` less those that break the scene frame, and
+    the frame with the count dropped for each reason (the plan's ``scene``)."""
+    frame = scene_frame(spec, mesh)
+    cams, dropped = scene.constrain(cameras_for(spec, mesh, frame), frame)
+    return cams, {**frame.to_dict(), "dropped": dropped}
 
 
 def visibility(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bool] | None = None,
-               executor=None) -> vv.Visibility:
+               executor=None, notes: dict | None = None) -> vv.Visibility:
     """The spec's visibility matrix: read from a ``.npz``, or rendered (and cached on disk); with an
-    ``executor`` (:func:`viewplan.visibility.compute`) the cameras are rendered in shards elsewhere."""
+    ``executor`` (:func:`viewplan.visibility.compute`) the cameras are rendered in shards elsewhere.
+    ``notes`` (a dict) receives the ``scene`` of :func:`candidates` when the cameras are rendered."""
     emit = _checker(progress, cancel)
     if isinstance(spec.mesh, (str, Path)) and Path(spec.mesh).suffix.lower() == ".npz":
         return vv.load(spec.mesh)
     mesh = load_mesh(spec)
-    cams = cameras_for(spec, mesh)
+    cams, frame = candidates(spec, mesh)
+    if notes is not None:
+        notes["scene"] = frame
     emit({"stage": "visibility", "done": 0, "total": len(cams)})
     cache = Path(spec.cache_dir) if spec.cache_dir else None
     return vv.cached(mesh, cams, spec.settings(), cache, jobs=spec.jobs, executor=executor,
@@ -185,10 +210,12 @@ def run(spec: JobSpec, progress: Progress | None = None, cancel: Callable[[], bo
     cancel : callable() -> bool, optional
         Polled with every event; returning True raises :class:`viewplan.errors.Cancelled`.
     """
-    vis = visibility(spec, progress, cancel)
+    notes: dict = {}
+    vis = visibility(spec, progress, cancel, notes=notes)
     if spec.visibility_only:
-        return Result(spec, vis)
+        return Result(spec, vis, scene=notes.get("scene"))
     result = plan(spec, vis, progress, cancel, checkpoint)
+    result.scene = notes.get("scene")
     if spec.plots and result.agent is not None:
         from .rl.plots import write_plots
 

@@ -25,6 +25,7 @@ from .cameras import (
 from .checks import is_finite, is_int
 from .errors import InvalidInputError
 from .rules import Settings
+from .scene import UP_CHOICES
 
 #: An upper bound on training episodes a job may ask for (the paper trains 100K).
 MAX_EPISODES = 10_000_000
@@ -62,6 +63,18 @@ class JobSpec:
                                            "degrees", flag="--max-incidence")
     min_resolution: float | None = _opt(None, "min imaging resolution along the surface (unset: no limit)",
                                         "pixels per mesh unit")
+    #: Which way is up: ``auto`` takes the file's convention (+y for .gltf .glb .obj, else +z); the
+    #: plan's ``scene`` says which (docs/flights.md).
+    up: str = _opt("auto", "up axis: auto | +x | -x | +y | -y | +z | -z")
+    #: ``auto``: the mesh's lowest point along up; a number: the ground's height along up. With a
+    #: ground, candidates below ``min_altitude`` above it or outside ``gimbal_pitch`` are dropped
+    #: before rendering, and the plan's ``scene`` counts them.
+    ground: Any = _opt(None, "ground: auto (the mesh's lowest point) or a height along up (unset: no ground)",
+                       "mesh units")
+    min_altitude: float = _opt(0.0, "least height of a camera above the ground", "mesh units")
+    #: Unset: -90,30 (common drone gimbals) once a ground is set, else no limit.
+    gimbal_pitch: tuple | None = _opt(None, "camera pitch range MIN,MAX above the horizon (unset: -90,30 with a "
+                                      "ground, else any)", "degrees")
     #: Rendering processes, one GL context each; ``None``: all cores. The result is the same for any value.
     jobs: int | None = _opt(None, "rendering processes (unset: all cores)")
     method: str = _opt("greedy", "planning method (README: Methods)")
@@ -138,6 +151,29 @@ class JobSpec:
         if self.protocol not in PROTOCOLS:
             raise InvalidInputError(f"must be one of {', '.join(PROTOCOLS)}, got {self.protocol!r}", "protocol")
 
+        if self.up not in UP_CHOICES:
+            raise InvalidInputError(f"must be one of {', '.join(UP_CHOICES)}, got {self.up!r}", "up")
+        if self.ground is not None and self.ground != "auto":
+            try:
+                height = float(self.ground)
+            except (TypeError, ValueError):
+                height = math.nan
+            if isinstance(self.ground, bool) or not (math.isfinite(height) and abs(height) <= MAX_COORD):
+                raise InvalidInputError(f"must be auto or a height within ±1e9 mesh units, got {self.ground!r}",
+                                        "ground")
+            object.__setattr__(self, "ground", height)
+        if not (is_finite(self.min_altitude) and 0 <= self.min_altitude <= MAX_COORD):
+            raise InvalidInputError(f"must be a number of mesh units in [0, 1e9], got {self.min_altitude!r}",
+                                    "min_altitude")
+        if self.gimbal_pitch is not None:
+            try:
+                pitch = tuple(float(x) for x in self.gimbal_pitch)
+            except (TypeError, ValueError):
+                pitch = ()
+            if len(pitch) != 2 or not all(-90 <= x <= 90 for x in pitch) or pitch[0] > pitch[1]:
+                raise InvalidInputError("must be MIN,MAX degrees above the horizon, -90 <= MIN <= MAX <= 90",
+                                        "gimbal_pitch")
+            object.__setattr__(self, "gimbal_pitch", pitch)
         if self.tour_start is not None:
             try:
                 point = tuple(float(x) for x in self.tour_start)

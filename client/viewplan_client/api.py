@@ -146,7 +146,8 @@ class Client:
                    start: str | None = None, protocol: str | None = None, tour: bool = False, tour_start=None,
                    tour_closed: bool | None = None,
                    tour_margin: float | None = None, max_flight_length: float | None = None,
-                   beam_width: int | None = None, views_per_face: int | None = None) -> str:
+                   beam_width: int | None = None, views_per_face: int | None = None, up: str | None = None,
+                   ground=None, min_altitude: float | None = None, gimbal_pitch=None) -> str:
         """Queue a job. ``None`` leaves a field unset: the server's default applies (documented in
         the proto). ``cameras`` is a generator spec (``sphere:N``), a list of dicts (``position``,
         ``forward`` or ``look_at``, optional ``up``, ``yfov_deg``, ``znear``, ``zfar``), or a
@@ -168,10 +169,13 @@ class Client:
                                       ("visibility", visibility), ("start", start), ("protocol", protocol),
                                       ("tour_closed", tour_closed),
                                       ("tour_margin", tour_margin), ("max_flight_length", max_flight_length),
-                                      ("beam_width", beam_width), ("views_per_face", views_per_face))
+                                      ("beam_width", beam_width), ("views_per_face", views_per_face),
+                                      ("up", up), ("ground", None if ground is None else str(ground)),
+                                      ("min_altitude", min_altitude))
                     if v is not None}
         spec = pb.JobSpec(mesh_id=mesh_id, cameras=camera_spec, intrinsics=intr, prune=prune,
-                          visibility_only=visibility_only, tour=tour, tour_start=tour_start or (), **optional)
+                          visibility_only=visibility_only, tour=tour, tour_start=tour_start or (),
+                          gimbal_pitch=gimbal_pitch or (), **optional)
         return self._call(self._stub.CreateJob, pb.CreateJobRequest(spec=spec)).job_id
 
     def status(self, job_id: str) -> dict:

@@ -20,9 +20,9 @@ PROTO_PATHS = {"width": "spec.intrinsics.width", "height": "spec.intrinsics.heig
 #: Optional scalar fields copied as they are (unset: the JobSpec default).
 _OPTIONAL = ("rcc", "seed", "episodes", "min_pixels", "time_limit", "max_range", "max_incidence_deg",
              "min_resolution", "tour_closed", "tour_margin", "max_flight_length", "beam_width",
-             "views_per_face")
+             "views_per_face", "min_altitude")
 #: String fields whose empty value means the default.
-_STRINGS = ("method", "visibility", "start", "protocol")
+_STRINGS = ("method", "visibility", "start", "protocol", "up", "ground")
 
 
 def proto_path(field: str) -> str:
@@ -65,6 +65,8 @@ def spec_from_proto(msg: pb.JobSpec) -> StoredJob:
     fields: dict = {"visibility_only": msg.visibility_only, "prune": msg.prune, "tour": msg.tour}
     if msg.tour_start:
         fields["tour_start"] = tuple(msg.tour_start)
+    if msg.gimbal_pitch:
+        fields["gimbal_pitch"] = tuple(msg.gimbal_pitch)
     if which == "generator":  # never a file name: a client's camera file comes as a list
         try:
             vc.parse_generator(msg.cameras.generator)
@@ -114,12 +116,17 @@ def spec_to_proto(job: StoredJob) -> pb.JobSpec:
     out = pb.JobSpec(mesh_id=job.mesh_id, cameras=camera_spec,
                      intrinsics=pb.Intrinsics(width=spec.width, height=spec.height, yfov_deg=spec.yfov_deg),
                      visibility_only=spec.visibility_only, prune=spec.prune, tour=spec.tour,
-                     tour_start=spec.tour_start or (),
-                     **{name: getattr(spec, name) for name in _STRINGS})
+                     tour_start=spec.tour_start or (), gimbal_pitch=spec.gimbal_pitch or (),
+                     **{name: _text(getattr(spec, name)) for name in _STRINGS})
     for name in _OPTIONAL:
         if getattr(spec, name) is not None:
             setattr(out, name, getattr(spec, name))
     return out
+
+
+def _text(value) -> str:
+    """A string field of the proto: '' for unset, numbers (a ground height) as their repr."""
+    return "" if value is None else value if isinstance(value, str) else repr(float(value))
 
 
 def replies(job: StoredJob) -> tuple[bytes, bytes, int]:

@@ -152,7 +152,8 @@ class Store:
             write_arrays(mesh, path)
             return mesh
         with np.load(path) as z:
-            return vm.from_arrays(z["vertices"], z["faces"], name=Path(meta["filename"]).stem)
+            return vm.from_arrays(z["vertices"], z["faces"], name=Path(meta["filename"]).stem,
+                                  source=meta["filename"])
 
     # -- jobs
     def create_job(self, spec: dict, replies: tuple[bytes, bytes, int], max_queued: int) -> str | dict:

@@ -95,7 +95,7 @@ class Intrinsics(_message.Message):
     def __init__(self, width: _Optional[int] = ..., height: _Optional[int] = ..., yfov_deg: _Optional[float] = ...) -> None: ...
 
 class JobSpec(_message.Message):
-    __slots__ = ("mesh_id", "cameras", "intrinsics", "visibility_only", "method", "rcc", "seed", "episodes", "min_pixels", "time_limit", "prune", "visibility", "max_range", "max_incidence_deg", "min_resolution", "start", "views_per_face", "beam_width", "protocol", "tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length")
+    __slots__ = ("mesh_id", "cameras", "intrinsics", "visibility_only", "method", "rcc", "seed", "episodes", "min_pixels", "time_limit", "prune", "visibility", "max_range", "max_incidence_deg", "min_resolution", "start", "views_per_face", "beam_width", "protocol", "tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length", "up", "ground", "min_altitude", "gimbal_pitch")
     MESH_ID_FIELD_NUMBER: _ClassVar[int]
     CAMERAS_FIELD_NUMBER: _ClassVar[int]
     INTRINSICS_FIELD_NUMBER: _ClassVar[int]
@@ -120,6 +120,10 @@ class JobSpec(_message.Message):
     TOUR_CLOSED_FIELD_NUMBER: _ClassVar[int]
     TOUR_MARGIN_FIELD_NUMBER: _ClassVar[int]
     MAX_FLIGHT_LENGTH_FIELD_NUMBER: _ClassVar[int]
+    UP_FIELD_NUMBER: _ClassVar[int]
+    GROUND_FIELD_NUMBER: _ClassVar[int]
+    MIN_ALTITUDE_FIELD_NUMBER: _ClassVar[int]
+    GIMBAL_PITCH_FIELD_NUMBER: _ClassVar[int]
     mesh_id: str
     cameras: CameraSpec
     intrinsics: Intrinsics
@@ -144,7 +148,11 @@ class JobSpec(_message.Message):
     tour_closed: bool
     tour_margin: float
     max_flight_length: float
-    def __init__(self, mesh_id: _Optional[str] = ..., cameras: _Optional[_Union[CameraSpec, _Mapping]] = ..., intrinsics: _Optional[_Union[Intrinsics, _Mapping]] = ..., visibility_only: _Optional[bool] = ..., method: _Optional[str] = ..., rcc: _Optional[float] = ..., seed: _Optional[int] = ..., episodes: _Optional[int] = ..., min_pixels: _Optional[int] = ..., time_limit: _Optional[float] = ..., prune: _Optional[bool] = ..., visibility: _Optional[str] = ..., max_range: _Optional[float] = ..., max_incidence_deg: _Optional[float] = ..., min_resolution: _Optional[float] = ..., start: _Optional[str] = ..., views_per_face: _Optional[int] = ..., beam_width: _Optional[int] = ..., protocol: _Optional[str] = ..., tour: _Optional[bool] = ..., tour_start: _Optional[_Iterable[float]] = ..., tour_closed: _Optional[bool] = ..., tour_margin: _Optional[float] = ..., max_flight_length: _Optional[float] = ...) -> None: ...
+    up: str
+    ground: str
+    min_altitude: float
+    gimbal_pitch: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, mesh_id: _Optional[str] = ..., cameras: _Optional[_Union[CameraSpec, _Mapping]] = ..., intrinsics: _Optional[_Union[Intrinsics, _Mapping]] = ..., visibility_only: _Optional[bool] = ..., method: _Optional[str] = ..., rcc: _Optional[float] = ..., seed: _Optional[int] = ..., episodes: _Optional[int] = ..., min_pixels: _Optional[int] = ..., time_limit: _Optional[float] = ..., prune: _Optional[bool] = ..., visibility: _Optional[str] = ..., max_range: _Optional[float] = ..., max_incidence_deg: _Optional[float] = ..., min_resolution: _Optional[float] = ..., start: _Optional[str] = ..., views_per_face: _Optional[int] = ..., beam_width: _Optional[int] = ..., protocol: _Optional[str] = ..., tour: _Optional[bool] = ..., tour_start: _Optional[_Iterable[float]] = ..., tour_closed: _Optional[bool] = ..., tour_margin: _Optional[float] = ..., max_flight_length: _Optional[float] = ..., up: _Optional[str] = ..., ground: _Optional[str] = ..., min_altitude: _Optional[float] = ..., gimbal_pitch: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class CreateJobRequest(_message.Message):
     __slots__ = ("spec",)

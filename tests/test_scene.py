@@ -1,0 +1,128 @@
+"""The scene frame: up by file convention, a ground, the candidates a drone can take, orbit rings."""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from viewplan import cameras as vc
+from viewplan import mesh as vm
+from viewplan import pipeline, scene
+from viewplan.cli import main
+from viewplan.errors import InvalidInputError
+from viewplan.spec import JobSpec
+
+
+def tower(up_axis: int = 1) -> vm.Mesh:
+    """A 1 x 3 x 1 box standing on the ground (height 0 to 3) along axis ``up_axis``."""
+    extents = [1.0, 1.0, 1.0]
+    extents[up_axis] = 3.0
+    box = trimesh.creation.box(extents=extents).subdivide()
+    box.vertices[:, up_axis] += 1.5
+    return vm.from_arrays(box.vertices, box.faces, name="tower")
+
+
+@pytest.mark.parametrize("suffix, up", [(".obj", "+y"), (".glb", "+y"), (".gltf", "+y"), (".ply", "+z"),
+                                        (".stl", "+z"), (None, "+z")])
+def test_up_follows_the_file_convention_unless_given(suffix, up):
+    m = tower()
+    f = scene.frame(m, source=None if suffix is None else f"part{suffix}")
+    assert f.up == up and (suffix is None or suffix in f.up_source)
+    assert scene.frame(m, "-x", source="part.obj").up == "-x"
+
+
+def test_a_hemisphere_is_the_half_above_the_centre_along_up():
+    m = tower(up_axis=1)
+    center = m.bounding_sphere[0]
+    for axis, up in ((1, (0.0, 1.0, 0.0)), (2, (0.0, 0.0, 1.0))):
+        cams = vc.generate("hemisphere:40", m, 64, 48, up=up)
+        assert len(cams) == 40 and np.all(cams.position[:, axis] > center[axis])
+
+
+def test_candidates_below_the_floor_or_past_the_gimbal_are_dropped_and_counted(tmp_path):
+    m = tower(up_axis=1)
+    path = tmp_path / "tower.obj"
+    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    all_cams = vc.generate("sphere:60", m, 64, 48, up=(0.0, 1.0, 0.0))
+    height, pitch = all_cams.position[:, 1], scene.pitch_deg(all_cams.forward, np.array([0.0, 1.0, 0.0]))
+    low = height < -1.5 + 0.25
+    steep = ~low & (pitch > 30.0 + 1e-9)
+    assert low.any() and steep.any()  # the test means something: both rules drop candidates here
+    spec = JobSpec(mesh=str(path), cameras="sphere:60", width=64, height=48, ground=-1.5, min_altitude=0.25,
+                   cache_dir=str(tmp_path / "cache"))
+    result = pipeline.run(spec)
+    s = result.scene
+    assert (s["up"], s["ground"], s["gimbal_pitch"]) == ("+y", -1.5, [-90.0, 30.0])
+    assert s["dropped"] == {"below_min_altitude": int(low.sum()), "gimbal_pitch": int(steep.sum())}
+    kept = result.visibility.cameras
+    assert len(kept) == 60 - low.sum() - steep.sum() and np.all(kept.position[:, 1] >= -1.25)
+    assert np.all(scene.pitch_deg(kept.forward, np.array([0.0, 1.0, 0.0])) <= 30.0 + 1e-9)
+    assert result.to_dict()["scene"]["dropped"] == s["dropped"]
+    # without a ground nothing is dropped: the paper's object in free space
+    free = pipeline.run(spec.replace(ground=None))
+    assert len(free.visibility.cameras) == 60 and free.scene["dropped"] == {}
+
+
+def test_orbit_rings_fly_above_the_floor_level_or_looking_down_and_upright():
+    m = tower(up_axis=2)
+    center, radius = m.bounding_sphere
+    cams = vc.generate("orbit:3x8", m, 64, 48, up=(0.0, 0.0, 1.0), floor=2.0)
+    assert len(cams) == 24 and vc.parse_generator("orbit:3x8") == ("orbit", 24)
+    assert np.all(cams.position[:, 2] >= 2.0 - 1e-9)
+    heights = np.round(cams.position[:, 2], 6)
+    assert len(np.unique(heights)) == 3 and all(np.sum(heights == h) == 8 for h in np.unique(heights))
+    assert np.all(scene.pitch_deg(cams.forward, np.array([0.0, 0.0, 1.0])) <= 1e-9)  # never up at the sky
+    assert np.all(cams.up[:, 2] > 0)  # images upright
+    dist = np.linalg.norm(cams.position - center, axis=1)
+    assert np.allclose(dist, dist[0]) and dist[0] > radius
+    # every view looks at the centre
+    to_center = (center - cams.position) / dist[:, None]
+    assert np.allclose(np.sum(to_center * cams.forward, axis=1), 1.0)
+
+
+def test_the_cli_plans_an_orbit_over_the_ground_and_says_what_it_dropped(tmp_path, capsys):
+    path = tmp_path / "tower.obj"
+    m = tower(up_axis=1)
+    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    args = ["plan", str(path), "--cameras", "orbit:2x10", "--width", "64", "--height", "48", "--ground", "auto",
+            "--min-altitude", "0.5", "--rcc", "0.9", "--jobs", "1"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "scene: up +y (the .obj convention), ground 0, min altitude 0.5, gimbal pitch -90..30" in out
+    assert main(args + ["--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["scene"]["dropped"] == {"below_min_altitude": 0, "gimbal_pitch": 0} and doc["n_views"] > 0
+
+
+def test_a_scene_that_leaves_no_candidate_is_a_clear_error(tmp_path):
+    spec = JobSpec(mesh=tower(), cameras="sphere:20", width=32, height=24, ground=100.0,
+                   cache_dir=str(tmp_path))
+    with pytest.raises(InvalidInputError, match="20 below min altitude") as err:  # all under a ground at 100
+        pipeline.run(spec)
+    assert err.value.field == "cameras"
+
+
+@pytest.mark.parametrize("field, value", [("up", "y"), ("ground", "high"), ("ground", True), ("ground", float("nan")),
+                                          ("min_altitude", -1.0), ("gimbal_pitch", (10.0, -10.0)),
+                                          ("gimbal_pitch", (-95.0, 0.0)), ("gimbal_pitch", (1.0,))])
+def test_scene_fields_are_checked(field, value):
+    with pytest.raises(InvalidInputError) as err:
+        JobSpec(**{field: value})
+    assert err.value.field == field
+
+
+def test_the_service_carries_the_scene_fields():
+    from viewplan_proto.v1 import viewplan_pb2 as pb
+    from viewplan_server.convert import spec_from_proto, spec_to_proto
+
+    msg = pb.JobSpec(mesh_id="m", up="+y", ground="2.5", min_altitude=1.0, gimbal_pitch=[-80, 10],
+                     cameras=pb.CameraSpec(generator="orbit:2x6"))
+    job = spec_from_proto(msg)
+    assert (job.spec.up, job.spec.ground, job.spec.min_altitude, job.spec.gimbal_pitch, job.spec.cameras) == \
+        ("+y", 2.5, 1.0, (-80.0, 10.0), "orbit:2x6")
+    assert spec_from_proto(spec_to_proto(job)).spec == job.spec
+    assert spec_from_proto(pb.JobSpec(mesh_id="m", ground="auto")).spec.ground == "auto"
+    with pytest.raises(InvalidInputError) as err:
+        spec_from_proto(pb.JobSpec(mesh_id="m", up="sideways"))
+    assert err.value.field == "spec.up"
