@@ -126,3 +126,20 @@ def test_the_service_carries_the_scene_fields():
     with pytest.raises(InvalidInputError) as err:
         spec_from_proto(pb.JobSpec(mesh_id="m", up="sideways"))
     assert err.value.field == "spec.up"
+
+
+def test_waypoints_take_their_axes_from_the_plan_s_scene(tmp_path):
+    from viewplan import waypoints
+
+    path = tmp_path / "tower.obj"
+    m = tower(up_axis=1)
+    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    plan = pipeline.run(JobSpec(mesh=str(path), cameras="orbit:2x8", width=64, height=48, ground="auto",
+                                rcc=0.9, cache_dir=str(tmp_path / "cache"))).to_dict()
+    assert plan["scene"]["up"] == "+y" and waypoints.axes_of(plan, None) == "EUS"
+    wps = waypoints.waypoints(plan)
+    views = [w for w in wps if w["kind"] == "view"]
+    assert views and all(w["pitch_deg"] <= 1e-9 for w in views)  # level or down: the mesh's +y is up
+    for up, axes in waypoints.AXES_FOR_UP.items():  # up maps to up, and the frame stays right-handed
+        a = waypoints.axes_matrix(axes)
+        assert np.allclose(a @ np.array(scene.AXES[up]), [0, 0, 1]) and np.isclose(np.linalg.det(a), 1.0)

@@ -28,8 +28,8 @@ OPTIONS = {
     "--out": {"required": True, "help": "output file (mavlink: one file per flight)"},
     "--origin": {"default": None, "help": "lat,lon,alt of the mesh origin (degrees, degrees, metres AMSL); "
                  "required by kml and mavlink"},
-    "--axes": {"default": "ENU", "help": "where the mesh's x, y, z point: one each of E/W, N/S, U/D "
-               "(default: ENU; a Y-up glTF model: EUS)"},
+    "--axes": {"default": None, "help": "where the mesh's x, y, z point: one each of E/W, N/S, U/D "
+               "(default: from the plan's scene up, +z: ENU, +y: EUS; ENU for a plan without one)"},
     "--unit": {"type": float, "default": 1.0, "help": "metres per mesh unit (default: 1.0)"},
     "--mesh": {"default": None, "help": "mesh file to draw into the gltf export"},
 }
@@ -37,6 +37,18 @@ _AXIS = {"E": (0, 1), "W": (0, -1), "N": (1, 1), "S": (1, -1), "U": (2, 1), "D":
 # WGS84
 _A, _F = 6378137.0, 1 / 298.257223563
 _E2 = _F * (2 - _F)
+
+
+#: The axes of a plan's scene up (``scene.up``) where none are given: up as told, x east where x is
+#: not up, and the third axis making a right-handed frame.
+AXES_FOR_UP = {"+z": "ENU", "-z": "ESD", "+y": "EUS", "-y": "EDN", "+x": "UEN", "-x": "DNE"}
+
+
+def axes_of(plan: dict, axes: str | None) -> str:
+    """``axes`` when given, else those of the plan's scene up (:data:`AXES_FOR_UP`), else ENU."""
+    if axes is not None:
+        return axes
+    return AXES_FOR_UP.get((plan.get("scene") or {}).get("up"), "ENU")
 
 
 def axes_matrix(axes: str) -> np.ndarray:
@@ -86,15 +98,15 @@ def enu_to_geodetic(enu: np.ndarray, origin) -> np.ndarray:
     return np.stack([np.degrees(lat), np.degrees(lon), h], axis=1)
 
 
-def waypoints(plan: dict, axes: str = "ENU") -> list[dict]:
+def waypoints(plan: dict, axes: str | None = None) -> list[dict]:
     """The plan's waypoints in flying order.
 
     Each is ``{"seq", "flight", "kind" ("start" | "view" | "transit" | "land"), "view" (or None),
     "position" (3,), "target" (3,) or None, "heading_deg", "pitch_deg"}``. A view's target is the
     point on its optical axis nearest the object's centre; a transit point (a detour around the
-    safety sphere) faces along the flight.
+    safety sphere) faces along the flight. ``axes``: see :func:`axes_of`.
     """
-    m = axes_matrix(axes)
+    m = axes_matrix(axes_of(plan, axes))
     poses = {p["view"]: p for p in plan.get("view_poses", [])}
     missing = [v for v in plan.get("views", []) if v not in poses]
     if missing or not plan.get("views"):
@@ -153,7 +165,8 @@ def _angles(enu: np.ndarray) -> tuple[float, float]:
     return heading, math.degrees(math.atan2(u, horizontal))
 
 
-def write(plan: dict, fmt: str, out, axes: str = "ENU", origin=None, unit_m: float = 1.0, mesh=None) -> list[Path]:
+def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_m: float = 1.0,
+          mesh=None) -> list[Path]:
     """Write the plan's waypoints as ``fmt`` to ``out``; returns the files written.
 
     MAVLink writes one mission per flight (``NAME-flight2.waypoints``, ... after the first).
@@ -166,6 +179,7 @@ def write(plan: dict, fmt: str, out, axes: str = "ENU", origin=None, unit_m: flo
     if fmt in GEO_FORMATS and origin is None:
         raise InvalidInputError(f"{fmt} needs a geo-reference: the latitude, longitude and altitude of the mesh's "
                                 "origin (lat,lon,alt) and the meaning of its axes", "origin")
+    axes = axes_of(plan, axes)
     wps = waypoints(plan, axes)
     geo = None
     if origin is not None:
