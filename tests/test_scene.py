@@ -86,7 +86,7 @@ def test_the_cli_plans_an_orbit_over_the_ground_and_says_what_it_dropped(tmp_pat
     m = tower(up_axis=1)
     trimesh.Trimesh(m.vertices, m.faces).export(path)
     args = ["plan", str(path), "--cameras", "orbit:2x10", "--width", "64", "--height", "48", "--ground", "auto",
-            "--min-altitude", "0.5", "--rcc", "0.9", "--jobs", "1"]
+            "--min-altitude", "0.5", "--gimbal-pitch", "-90,30", "--rcc", "0.9", "--jobs", "1"]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "scene: up +y (the .obj convention), ground 0, min altitude 0.5, gimbal pitch -90..30" in out

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from dataclasses import MISSING, fields
 from importlib.metadata import entry_points
@@ -17,8 +18,9 @@ from pathlib import Path
 from .errors import InvalidInputError, ViewplanError
 from .spec import JobSpec, spec_from_args
 
-VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "up", "ground", "min_altitude", "gimbal_pitch",
-                      "visibility", "min_pixels", "max_range", "max_incidence_deg", "min_resolution", "jobs")
+VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "camera", "gsd_mm", "metres_per_unit", "up", "ground",
+                      "min_altitude", "gimbal_pitch", "visibility", "min_pixels", "max_range", "max_incidence_deg",
+                      "min_resolution", "jobs")
 AGENT_OPTIONS = ("episodes", "seed", "model", "protocol")
 TOUR_OPTIONS = ("tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length")
 SPEC_FIELDS = {f.name: f for f in fields(JobSpec)}
@@ -371,8 +373,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: A value that argparse would take for a flag (it starts with '-'): numbers separated by commas.
+_NUMBERS = re.compile(r"-[0-9.]+(,-?[0-9.]+)+")
+
+
+def joined(argv: list[str]) -> list[str]:
+    """``--gimbal-pitch -90,30`` as ``--gimbal-pitch=-90,30``: the value of a flag that takes several
+    numbers would otherwise be read as a flag when it starts with a minus sign."""
+    several = {flag(f.name) for f in fields(JobSpec) if str(f.type).startswith("tuple")}
+    out = []
+    for arg in argv:
+        if out and out[-1] in several and _NUMBERS.fullmatch(arg):
+            out[-1] += "=" + arg
+        else:
+            out.append(arg)
+    return out
+
+
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(joined(list(sys.argv[1:] if argv is None else argv)))
     try:
         return args.func(args)
     except InvalidInputError as exc:

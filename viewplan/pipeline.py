@@ -20,6 +20,7 @@ from . import scene
 from . import visibility as vv
 from .coverage import Instance
 from .errors import Cancelled, InvalidInputError
+from .optics import parse_camera
 from .planners.record import Plan
 from .spec import JobSpec
 from .tour import Sphere, Tour, plan_tour
@@ -68,6 +69,10 @@ class Result:
             d.update(self.tour.to_dict())
         if self.scene is not None:
             d["scene"] = self.scene
+        if self.spec.camera is not None:
+            d["camera"] = {**parse_camera(self.spec.camera).to_dict(), "gsd_mm": self.spec.gsd_mm,
+                           "metres_per_unit": self.spec.metres_per_unit,
+                           "render": [self.spec.width, self.spec.height]}
         return d
 
 

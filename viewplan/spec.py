@@ -24,6 +24,7 @@ from .cameras import (
 )
 from .checks import is_finite, is_int
 from .errors import InvalidInputError
+from .optics import parse_camera
 from .rules import Settings
 from .scene import UP_CHOICES
 
@@ -63,6 +64,14 @@ class JobSpec:
                                            "degrees", flag="--max-incidence")
     min_resolution: float | None = _opt(None, "min imaging resolution along the surface (unset: no limit)",
                                         "pixels per mesh unit")
+    #: A physical camera, ``SENSOR_MM,FOCAL_MM,WIDTH_PX,HEIGHT_PX`` or a preset (``phantom4pro``,
+    #: ``mavic3``): it sets ``yfov_deg`` and the rendered ``height`` (its aspect at ``width``).
+    camera: str | None = _opt(None, "physical camera: SENSOR_MM,FOCAL_MM,WIDTH_PX,HEIGHT_PX or phantom4pro | mavic3 "
+                              "(sets the field of view and aspect)")
+    #: A face counts as seen only where the camera resolves it this finely (needs ``camera``).
+    gsd_mm: float | None = _opt(None, "target ground sample distance along the surface (unset: no limit)",
+                                "mm per pixel", flag="--gsd")
+    metres_per_unit: float = _opt(1.0, "metres per mesh unit (for --gsd)", "metres", flag="--unit")
     #: Which way is up: ``auto`` takes the file's convention (+y for .gltf .glb .obj, else +z); the
     #: plan's ``scene`` says which (docs/flights.md).
     up: str = _opt("auto", "up axis: auto | +x | -x | +y | -y | +z | -z")
@@ -121,6 +130,21 @@ class JobSpec:
 
     def validate(self) -> None:
         """Check every field that needs no mesh; raise :class:`InvalidInputError` naming it."""
+        if self.camera is not None:
+            cam = parse_camera(self.camera)
+            if is_int(self.width) and 1 <= self.width <= MAX_IMAGE_SIDE:
+                object.__setattr__(self, "height", cam.render_height(self.width))
+            object.__setattr__(self, "yfov_deg", cam.yfov_deg)
+        if not (is_finite(self.metres_per_unit) and 0 < self.metres_per_unit <= MAX_COORD):
+            raise InvalidInputError(f"must be a positive number of metres, got {self.metres_per_unit!r}",
+                                    "metres_per_unit")
+        if self.gsd_mm is not None:
+            if not (is_finite(self.gsd_mm) and 0 < self.gsd_mm <= MAX_COORD):
+                raise InvalidInputError(f"must be a positive number of mm per pixel, got {self.gsd_mm!r}", "gsd_mm")
+            if self.camera is None:
+                raise InvalidInputError("needs camera (the sensor, lens and image size it is measured on)", "gsd_mm")
+            if self.min_resolution is not None:
+                raise InvalidInputError("give gsd_mm or min_resolution, not both", "gsd_mm")
         for name in ("width", "height"):
             v = getattr(self, name)
             if not (is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
@@ -200,9 +224,12 @@ class JobSpec:
         return registry.parse(self.method)
 
     def settings(self) -> Settings:
-        """The :class:`viewplan.rules.Settings` of this job."""
-        return Settings(self.min_pixels, self.max_range, self.max_incidence_deg, self.visibility,
-                        self.min_resolution)
+        """The :class:`viewplan.rules.Settings` of this job; a ``gsd_mm`` target is its resolution rule
+        at the rendered size."""
+        resolution = self.min_resolution
+        if self.gsd_mm is not None:
+            resolution = parse_camera(self.camera).min_resolution(self.gsd_mm, self.metres_per_unit, self.height)
+        return Settings(self.min_pixels, self.max_range, self.max_incidence_deg, self.visibility, resolution)
 
     def replace(self, **changes) -> JobSpec:
         return replace(self, **changes)
