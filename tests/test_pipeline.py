@@ -161,7 +161,8 @@ def test_no_import_cycles():
 #: Layers from the bottom: a module imports from its own layer and those below it, never above.
 LAYERS = [
     ("viewplan.errors", "viewplan.checks", "viewplan._kernels", "viewplan._surface"),
-    ("viewplan.mesh", "viewplan.registry", "viewplan.rules", "viewplan.tour", "viewplan.waypoints", "viewplan.optics"),
+    ("viewplan.mesh", "viewplan.registry", "viewplan.rules", "viewplan.tour", "viewplan.waypoints", "viewplan.optics",
+     "viewplan.clearance"),
     ("viewplan.cameras", "viewplan.scene"),
     ("viewplan.spec", "viewplan.coverage", "viewplan.render"),
     ("viewplan.visibility", "viewplan.planners", "viewplan.rl"),

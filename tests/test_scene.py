@@ -143,3 +143,38 @@ def test_waypoints_take_their_axes_from_the_plan_s_scene(tmp_path):
     for up, axes in waypoints.AXES_FOR_UP.items():  # up maps to up, and the frame stays right-handed
         a = waypoints.axes_matrix(axes)
         assert np.allclose(a @ np.array(scene.AXES[up]), [0, 0, 1]) and np.isclose(np.linalg.det(a), 1.0)
+
+
+def test_surface_distances_are_exact_on_a_box():
+    from viewplan.clearance import surface_distance
+
+    box = trimesh.creation.box(extents=(1.0, 1.0, 1.0)).subdivide()
+    m = vm.from_arrays(box.vertices, box.faces)
+    p = np.random.default_rng(0).uniform(-2, 2, (3000, 3))
+    q = np.abs(p) - 0.5  # analytic distance to the surface of [-0.5, 0.5]^3, inside and out
+    expected = np.where(q.max(axis=1) > 0, np.linalg.norm(np.maximum(q, 0), axis=1), -q.max(axis=1))
+    assert np.allclose(surface_distance(p, m), expected, atol=1e-12)
+
+
+def test_candidates_near_the_surface_are_dropped_and_legs_report_their_clearance(tmp_path):
+    from viewplan.clearance import path_points, surface_distance
+
+    m = tower(up_axis=2)  # x and y in [-0.5, 0.5], z in [0, 3]
+    standoff = [0.3, 0.5, 1.0, 2.0, 0.4, 1.5, 1.0, 2.5]
+    side = [(1, 0), (1, 0), (1, 0), (1, 0), (-1, 0), (-1, 0), (0, 1), (0, -1)]
+    pos = np.array([(sx * (0.5 + d), sy * (0.5 + d), 1.5) for (sx, sy), d in zip(side, standoff, strict=True)])
+    every = vc.make(pos, -pos * [1, 1, 0] / np.linalg.norm(pos[:, :2], axis=1)[:, None], yfov=np.radians(60),
+                    znear=0.01, zfar=20.0, width=48, height=36)
+    spec = JobSpec(mesh=m, cameras=every, width=48, height=36, min_clearance=0.6, tour_margin=-1.2, rcc=0.6,
+                   tour=True, cache_dir=str(tmp_path))  # a sphere inside the tower: legs may graze it
+    near = surface_distance(every.position, m) < 0.6
+    assert np.allclose(surface_distance(every.position, m), standoff) and near.sum() == 3
+    result = pipeline.run(spec)
+    assert result.scene["dropped"] == {"clearance": int(near.sum())}
+    assert np.all(surface_distance(result.visibility.cameras.position, m) >= 0.6)
+    d = result.to_dict()
+    for leg in d["legs"]:  # each leg's nearest approach, sampled at a third of the limit here, independently
+        pts = path_points(leg["path"], 0.2)
+        assert leg["clearance"] == pytest.approx(surface_distance(pts, m).min(), abs=0.1)
+    below = [k for k, leg in enumerate(d["legs"]) if leg["clearance"] < 0.6]
+    assert any(f"legs {below}" in t for t in d["trace"]) == bool(below)

@@ -19,8 +19,8 @@ from .errors import InvalidInputError, ViewplanError
 from .spec import JobSpec, spec_from_args
 
 VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "camera", "gsd_mm", "metres_per_unit", "up", "ground",
-                      "min_altitude", "gimbal_pitch", "visibility", "min_pixels", "max_range", "max_incidence_deg",
-                      "min_resolution", "jobs")
+                      "min_altitude", "gimbal_pitch", "min_clearance", "visibility", "min_pixels", "max_range",
+                      "max_incidence_deg", "min_resolution", "jobs")
 AGENT_OPTIONS = ("episodes", "seed", "model", "protocol")
 TOUR_OPTIONS = ("tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length")
 SPEC_FIELDS = {f.name: f for f in fields(JobSpec)}

@@ -18,6 +18,7 @@ from . import cameras as vc
 from . import mesh as vm
 from . import scene
 from . import visibility as vv
+from .clearance import path_points, surface_distance
 from .coverage import Instance
 from .errors import Cancelled, InvalidInputError
 from .optics import parse_camera
@@ -95,11 +96,24 @@ def view_poses(cams: vc.Cameras, views) -> list[dict]:
 
 
 def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
-    """The plan's views in flying order (and flights), with the spec's tour options."""
+    """The plan's views in flying order (and flights), with the spec's tour options; with
+    ``min_clearance`` each leg records its nearest approach to the surface (``clearance``), and the
+    plan's trace names the legs that come nearer than the limit."""
     center, radius = vis.mesh.bounding_sphere
     sphere = Sphere(center, max(0.0, radius + spec.tour_margin))
-    return plan_tour(plan.views, vis.cameras.position, sphere, spec.tour_start, spec.tour_closed,
-                     spec.max_flight_length)
+    out = plan_tour(plan.views, vis.cameras.position, sphere, spec.tour_start, spec.tour_closed,
+                    spec.max_flight_length)
+    if spec.min_clearance is not None:
+        near = []
+        for k, leg in enumerate(out.legs):
+            pts = path_points(leg["path"], 0.5 * spec.min_clearance)
+            leg["clearance"] = float(surface_distance(pts, vis.mesh).min())
+            if leg["clearance"] < spec.min_clearance:
+                near.append(k)
+        if near:
+            plan.trace.append(f"{len(near)} legs pass nearer the surface than min_clearance "
+                              f"{spec.min_clearance:g} (legs {near}; raise tour_margin to route them wider)")
+    return out
 
 
 def _checker(progress: Progress | None, cancel: Callable[[], bool] | None):
@@ -122,7 +136,7 @@ def load_mesh(spec: JobSpec) -> vm.Mesh:
 def scene_frame(spec: JobSpec, mesh: vm.Mesh) -> scene.Frame:
     """The spec's scene frame on ``mesh``; ``up=auto`` reads the convention of the mesh's file."""
     source = spec.mesh if isinstance(spec.mesh, (str, Path)) else mesh.source or None
-    return scene.frame(mesh, spec.up, spec.ground, spec.min_altitude, spec.gimbal_pitch, source)
+    return scene.frame(mesh, spec.up, spec.ground, spec.min_altitude, spec.gimbal_pitch, source, spec.min_clearance)
 
 
 def cameras_for(spec: JobSpec, mesh: vm.Mesh, frame: scene.Frame | None = None) -> vc.Cameras:
@@ -142,7 +156,7 @@ def candidates(spec: JobSpec, mesh: vm.Mesh) -> tuple[vc.Cameras, dict]:
     """The candidates a job renders: :func:`cameras_for` less those that break the scene frame, and
     the frame with the count dropped for each reason (the plan's ``scene``)."""
     frame = scene_frame(spec, mesh)
-    cams, dropped = scene.constrain(cameras_for(spec, mesh, frame), frame)
+    cams, dropped = scene.constrain(cameras_for(spec, mesh, frame), frame, mesh)
     return cams, {**frame.to_dict(), "dropped": dropped}
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import cameras as vc
+from .clearance import surface_distance
 from .errors import InvalidInputError
 from .mesh import Mesh
 
@@ -37,6 +38,8 @@ class Frame:
     ground: float | None = None
     min_altitude: float = 0.0
     gimbal_pitch: tuple[float, float] | None = None
+    #: Cameras keep at least this distance from the surface (None: no limit).
+    min_clearance: float | None = None
 
     @property
     def vector(self) -> np.ndarray:
@@ -50,11 +53,12 @@ class Frame:
     def to_dict(self) -> dict:
         return {"up": self.up, "up_source": self.up_source, "ground": self.ground,
                 "min_altitude": self.min_altitude,
-                "gimbal_pitch": None if self.gimbal_pitch is None else list(self.gimbal_pitch)}
+                "gimbal_pitch": None if self.gimbal_pitch is None else list(self.gimbal_pitch),
+                "min_clearance": self.min_clearance}
 
 
 def frame(mesh: Mesh, up: str = "auto", ground=None, min_altitude: float = 0.0, gimbal_pitch=None,
-          source: str | Path | None = None) -> Frame:
+          source: str | Path | None = None, min_clearance: float | None = None) -> Frame:
     """The frame of a job on ``mesh`` read from file ``source`` (None: given as arrays).
 
     ``up``: one of :data:`UP_CHOICES`; ``auto`` takes the file format's convention. ``ground``:
@@ -74,7 +78,8 @@ def frame(mesh: Mesh, up: str = "auto", ground=None, min_altitude: float = 0.0, 
     elif ground is not None:
         height = float(ground)
     pitch = gimbal_pitch if gimbal_pitch is not None else (GIMBAL_PITCH_DEG if height is not None else None)
-    return Frame(up, why, height, float(min_altitude), None if pitch is None else tuple(map(float, pitch)))
+    return Frame(up, why, height, float(min_altitude), None if pitch is None else tuple(map(float, pitch)),
+                 min_clearance)
 
 
 def pitch_deg(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -82,10 +87,11 @@ def pitch_deg(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
     return np.degrees(np.arcsin(np.clip(forward @ up, -1.0, 1.0)))
 
 
-def constrain(cams: vc.Cameras, f: Frame) -> tuple[vc.Cameras, dict]:
+def constrain(cams: vc.Cameras, f: Frame, mesh: Mesh | None = None) -> tuple[vc.Cameras, dict]:
     """The candidates a drone can take in frame ``f``, and ``{reason: count}`` of those dropped:
-    ``below_min_altitude`` (under the ground plus the minimum altitude) and ``gimbal_pitch``
-    (pitch outside the range). A camera that breaks both counts under the first.
+    ``below_min_altitude`` (under the ground plus the minimum altitude), ``gimbal_pitch`` (pitch
+    outside the range) and ``clearance`` (nearer ``mesh``'s surface than ``f.min_clearance``). A camera
+    that breaks several counts under the first.
 
     Raises
     ------
@@ -104,6 +110,11 @@ def constrain(cams: vc.Cameras, f: Frame) -> tuple[vc.Cameras, dict]:
         out = keep & ((p < f.gimbal_pitch[0] - 1e-9) | (p > f.gimbal_pitch[1] + 1e-9))
         dropped["gimbal_pitch"] = int(out.sum())
         keep &= ~out
+    if f.min_clearance is not None and mesh is not None:
+        near = keep.copy()
+        near[keep] = surface_distance(cams.position[keep], mesh) < f.min_clearance
+        dropped["clearance"] = int(near.sum())
+        keep &= ~near
     if keep.all():
         return cams, dropped
     if not keep.any():

@@ -84,6 +84,10 @@ class JobSpec:
     #: Unset: -90,30 (common drone gimbals) once a ground is set, else no limit.
     gimbal_pitch: tuple | None = _opt(None, "camera pitch range MIN,MAX above the horizon (unset: -90,30 with a "
                                       "ground, else any)", "degrees")
+    #: Candidates nearer the surface than this are dropped before rendering (an exact closest-point
+    #: query); with a tour, each leg's nearest approach is reported (``clearance`` in the plan).
+    min_clearance: float | None = _opt(None, "least distance of a camera from the surface (unset: none)",
+                                       "mesh units")
     #: Rendering processes, one GL context each; ``None``: all cores. The result is the same for any value.
     jobs: int | None = _opt(None, "rendering processes (unset: all cores)")
     method: str = _opt("greedy", "planning method (README: Methods)")
@@ -189,6 +193,10 @@ class JobSpec:
         if not (is_finite(self.min_altitude) and 0 <= self.min_altitude <= MAX_COORD):
             raise InvalidInputError(f"must be a number of mesh units in [0, 1e9], got {self.min_altitude!r}",
                                     "min_altitude")
+        if self.min_clearance is not None and not (is_finite(self.min_clearance)
+                                                   and 0 < self.min_clearance <= MAX_COORD):
+            raise InvalidInputError(f"must be a positive number of mesh units, got {self.min_clearance!r}",
+                                    "min_clearance")
         if self.gimbal_pitch is not None:
             try:
                 pitch = tuple(float(x) for x in self.gimbal_pitch)
