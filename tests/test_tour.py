@@ -286,9 +286,17 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
         views = [i for i, c in enumerate(cmds) if c == waypoints.IMAGE_START_CAPTURE]
         assert len(views) == len(flight["views"]) and cmds[-1] == waypoints.NAV_RTL
         assert all(cmds[i - 2] == waypoints.NAV_WAYPOINT and cmds[i - 1] == waypoints.GIMBAL_PITCHYAW for i in views)
+        assert cmds[1:3] == [waypoints.NAV_TAKEOFF, waypoints.DO_CHANGE_SPEED]  # take off, then the speed
         captured += [len(views)]
         lat, lon = float(items[0][8]), float(items[0][9])
         assert abs(lat - 47) < 0.01 and abs(lon - 8) < 0.01
+        # home is absolute; every other position is above home, the take-off point
+        positions = [it for it in items[1:] if int(it[3]) in (waypoints.NAV_WAYPOINT, waypoints.NAV_TAKEOFF)]
+        assert int(items[0][2]) == waypoints.FRAME_GLOBAL
+        assert all(int(it[2]) == waypoints.FRAME_GLOBAL_RELATIVE_ALT for it in positions)
+        home_alt = float(items[0][10])
+        nav = [it for it in items if int(it[3]) == waypoints.NAV_WAYPOINT][1:]
+        assert all(abs(float(it[10])) < abs(home_alt) for it in nav) and home_alt > 300
     assert sum(captured) == plan["n_views"]
 
 

@@ -9,7 +9,6 @@ losing exactness: a triangle is at least its centroid's distance less its circum
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .mesh import Mesh
 
@@ -49,6 +48,8 @@ def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndar
 
 def surface_distance(points, mesh: Mesh) -> np.ndarray:
     """(m,) distance from each of (m, 3) ``points`` to the nearest point of ``mesh``'s surface."""
+    from scipy.spatial import cKDTree  # here: a JobSpec (which reads the scene) loads no scipy
+
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     tri = mesh.vertices[mesh.faces]
     centers = tri.mean(axis=1)

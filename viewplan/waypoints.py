@@ -249,8 +249,11 @@ def _kml(plan, wps, geo, out, **_) -> list[Path]:
 
 
 #: MAVLink commands and frame (common.xml)
-NAV_WAYPOINT, NAV_RTL, GIMBAL_PITCHYAW, IMAGE_START_CAPTURE = 16, 20, 1000, 2000
-FRAME_GLOBAL = 0  # altitudes above mean sea level
+NAV_WAYPOINT, NAV_RTL, NAV_TAKEOFF, DO_CHANGE_SPEED, GIMBAL_PITCHYAW, IMAGE_START_CAPTURE = 16, 20, 22, 178, 1000, 2000
+FRAME_GLOBAL = 0  # altitudes above mean sea level (the home item)
+FRAME_GLOBAL_RELATIVE_ALT = 3  # altitudes above home, the take-off point (every other position)
+#: Ground speed of a mission unless told (m/s), set by its DO_CHANGE_SPEED item.
+SPEED_MS = 5.0
 
 
 def _mission_item(rows: list, command: int, frame: int, params, lat=0.0, lon=0.0, alt=0.0) -> None:
@@ -259,18 +262,28 @@ def _mission_item(rows: list, command: int, frame: int, params, lat=0.0, lon=0.0
 
 
 def _mavlink(plan, wps, geo, out, **_) -> list[Path]:
+    """One mission per flight: home (absolute altitude), take-off to the first waypoint's height,
+    the speed, then every waypoint at its altitude above home, each view with its gimbal pitch and one
+    picture, and return to launch."""
     files = []
     flights = sorted({p["flight"] for p in wps})
     for k in flights:
         idx = [i for i, p in enumerate(wps) if p["flight"] == k]
+        home = geo[idx[0]]
         rows: list = []
-        _mission_item(rows, NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, 0), *geo[idx[0]])  # home: the take-off point
-        for i in idx[1:] if wps[idx[0]]["kind"] == "start" else idx:
+        _mission_item(rows, NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, 0), *home)  # home: the take-off point
+        todo = idx[1:] if wps[idx[0]]["kind"] == "start" else idx
+        first = geo[todo[0]] if todo else home
+        _mission_item(rows, NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0), home[0], home[1],
+                      max(first[2] - home[2], 0.0))
+        _mission_item(rows, DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, (1, f"{SPEED_MS:g}", -1, 0))
+        for i in todo:
             p = wps[i]
             if p["kind"] == "land":
-                _mission_item(rows, NAV_RTL, FRAME_GLOBAL, (0, 0, 0, 0))
+                _mission_item(rows, NAV_RTL, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0))
                 continue
-            _mission_item(rows, NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, f"{p['heading_deg']:.4f}"), *geo[i])
+            _mission_item(rows, NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, f"{p['heading_deg']:.4f}"),
+                          geo[i][0], geo[i][1], geo[i][2] - home[2])
             if p["kind"] == "view":  # point the gimbal (MAV_FRAME_MISSION), then take one picture
                 _mission_item(rows, GIMBAL_PITCHYAW, 2, (f"{p['pitch_deg']:.4f}", 0, 0, 0))
                 _mission_item(rows, IMAGE_START_CAPTURE, 2, (0, 0, 1, 0))
