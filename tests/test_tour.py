@@ -301,6 +301,31 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
 
 
 @pytest.mark.xdist_group("tour")  # shares a module fixture
+def test_export_qgc_plan_holds_the_mavlink_missions_in_qgroundcontrol_s_fields(planned):
+    tmp, plan = planned
+    r, out = run_export(tmp, "qgc", "--origin", "47.0,8.0,400")
+    assert r.returncode == 0, r.stderr
+    r2, wpl = run_export(tmp, "mavlink", "--origin", "47.0,8.0,400")
+    assert r2.returncode == 0, r2.stderr
+    for k in range(len(plan["flights"])):
+        suffix = "" if k == 0 else f"-flight{k + 1}"
+        doc = json.loads(out.with_name(f"out{suffix}.qgc").read_text())
+        assert (doc["fileType"], doc["groundStation"], doc["mission"]["version"]) == ("Plan", "QGroundControl", 2)
+        assert set(doc) == {"fileType", "version", "groundStation", "mission", "geoFence", "rallyPoints"}
+        items = doc["mission"]["items"]
+        assert all(set(it) == {"type", "autoContinue", "command", "doJumpId", "frame", "params"} and
+                   it["type"] == "SimpleItem" and len(it["params"]) == 7 for it in items)
+        assert [it["doJumpId"] for it in items] == list(range(1, len(items) + 1))
+        rows = [line.split("\t") for line in wpl.with_name(f"out{suffix}.mavlink").read_text().splitlines()[1:]]
+        home = [float(x) for x in rows[0][8:11]]
+        assert doc["mission"]["plannedHomePosition"] == pytest.approx(home, abs=1e-8)
+        assert [(it["command"], it["frame"]) for it in items] == [(int(r[3]), int(r[2])) for r in rows[1:]]
+        got = np.array([it["params"][4:] for it in items], dtype=float)
+        assert np.allclose(got, [[float(x) for x in r[8:11]] for r in rows[1:]], atol=1e-4)
+        assert items[0]["command"] == waypoints.NAV_TAKEOFF and items[-1]["command"] == waypoints.NAV_RTL
+
+
+@pytest.mark.xdist_group("tour")  # shares a module fixture
 def test_export_gltf_draws_the_tour_and_the_frusta(planned):
     tmp, plan = planned
     r, out = run_export(tmp, "gltf")  # out.gltf: glTF JSON with embedded buffers

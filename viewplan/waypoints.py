@@ -19,8 +19,8 @@ import numpy as np
 
 from .errors import InvalidInputError
 
-FORMATS = ("csv", "json", "kml", "mavlink", "gltf")
-GEO_FORMATS = ("kml", "mavlink")
+FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "gltf")
+GEO_FORMATS = ("kml", "mavlink", "qgc")
 #: The command-line options of :func:`write`, flag -> argparse keywords: one table for ``viewplan
 #: export`` and ``viewplan-client export`` (read by :func:`write_with_options`).
 OPTIONS = {
@@ -188,7 +188,7 @@ def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_
         geo = enu_to_geodetic(enu, lat_lon_alt)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    return {"csv": _csv, "json": _json, "kml": _kml, "mavlink": _mavlink, "gltf": _gltf}[fmt](
+    return {"csv": _csv, "json": _json, "kml": _kml, "mavlink": _mavlink, "qgc": _qgc, "gltf": _gltf}[fmt](
         plan, wps, geo, out, axes=axes, unit_m=unit_m, mesh=mesh)
 
 
@@ -252,43 +252,73 @@ def _kml(plan, wps, geo, out, **_) -> list[Path]:
 NAV_WAYPOINT, NAV_RTL, NAV_TAKEOFF, DO_CHANGE_SPEED, GIMBAL_PITCHYAW, IMAGE_START_CAPTURE = 16, 20, 22, 178, 1000, 2000
 FRAME_GLOBAL = 0  # altitudes above mean sea level (the home item)
 FRAME_GLOBAL_RELATIVE_ALT = 3  # altitudes above home, the take-off point (every other position)
+FRAME_MISSION = 2  # a command with no position
 #: Ground speed of a mission unless told (m/s), set by its DO_CHANGE_SPEED item.
 SPEED_MS = 5.0
 
 
-def _mission_item(rows: list, command: int, frame: int, params, lat=0.0, lon=0.0, alt=0.0) -> None:
-    """One ``QGC WPL 110`` line: index, current, frame, command, param1-4, lat, lon, alt, autocontinue."""
-    rows.append([len(rows), 1 if not rows else 0, frame, command, *params, f"{lat:.9f}", f"{lon:.9f}", f"{alt:.4f}", 1])
-
-
-def _mavlink(plan, wps, geo, out, **_) -> list[Path]:
-    """One mission per flight: home (absolute altitude), take-off to the first waypoint's height,
-    the speed, then every waypoint at its altitude above home, each view with its gimbal pitch and one
-    picture, and return to launch."""
-    files = []
-    flights = sorted({p["flight"] for p in wps})
-    for k in flights:
+def _missions(wps, geo) -> list[tuple[int, list[tuple]]]:
+    """(flight, items) per flight; an item is (command, frame, (param1..4), lat, lon, alt): home (absolute
+    altitude), take-off to the first waypoint's height, the speed, then every waypoint at its altitude
+    above home, each view with its gimbal pitch and one picture, and return to launch."""
+    out = []
+    for k in sorted({p["flight"] for p in wps}):
         idx = [i for i, p in enumerate(wps) if p["flight"] == k]
         home = geo[idx[0]]
-        rows: list = []
-        _mission_item(rows, NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, 0), *home)  # home: the take-off point
+        items = [(NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, 0), *home)]  # home: the take-off point
         todo = idx[1:] if wps[idx[0]]["kind"] == "start" else idx
         first = geo[todo[0]] if todo else home
-        _mission_item(rows, NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0), home[0], home[1],
-                      max(first[2] - home[2], 0.0))
-        _mission_item(rows, DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, (1, f"{SPEED_MS:g}", -1, 0))
+        items.append((NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0), home[0], home[1],
+                      max(first[2] - home[2], 0.0)))
+        items.append((DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, (1, SPEED_MS, -1, 0), 0.0, 0.0, 0.0))
         for i in todo:
             p = wps[i]
             if p["kind"] == "land":
-                _mission_item(rows, NAV_RTL, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0))
+                items.append((NAV_RTL, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0), 0.0, 0.0, 0.0))
                 continue
-            _mission_item(rows, NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, f"{p['heading_deg']:.4f}"),
-                          geo[i][0], geo[i][1], geo[i][2] - home[2])
+            items.append((NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, round(p["heading_deg"], 4)),
+                          geo[i][0], geo[i][1], geo[i][2] - home[2]))
             if p["kind"] == "view":  # point the gimbal (MAV_FRAME_MISSION), then take one picture
-                _mission_item(rows, GIMBAL_PITCHYAW, 2, (f"{p['pitch_deg']:.4f}", 0, 0, 0))
-                _mission_item(rows, IMAGE_START_CAPTURE, 2, (0, 0, 1, 0))
-        path = out if k == flights[0] else out.with_name(f"{out.stem}-flight{k + 1}{out.suffix}")
+                items.append((GIMBAL_PITCHYAW, FRAME_MISSION, (round(p["pitch_deg"], 4), 0, 0, 0), 0.0, 0.0, 0.0))
+                items.append((IMAGE_START_CAPTURE, FRAME_MISSION, (0, 0, 1, 0), 0.0, 0.0, 0.0))
+        out.append((k, items))
+    return out
+
+
+def _flight_path(out: Path, k: int, first: int) -> Path:
+    return out if k == first else out.with_name(f"{out.stem}-flight{k + 1}{out.suffix}")
+
+
+def _mavlink(plan, wps, geo, out, **_) -> list[Path]:
+    """``QGC WPL 110`` text, one mission per flight (:func:`_missions`)."""
+    files = []
+    missions = _missions(wps, geo)
+    for k, items in missions:
+        rows = [[n, 1 if n == 0 else 0, frame, cmd, *(str(x) for x in params), f"{lat:.9f}", f"{lon:.9f}",
+                 f"{alt:.4f}", 1] for n, (cmd, frame, params, lat, lon, alt) in enumerate(items)]
+        path = _flight_path(out, k, missions[0][0])
         path.write_text("QGC WPL 110\n" + "".join("\t".join(str(x) for x in r) + "\n" for r in rows))
+        files.append(path)
+    return files
+
+
+def _qgc(plan, wps, geo, out, **_) -> list[Path]:
+    """QGroundControl ``.plan`` JSON (its ``Plan`` file, mission version 2), one per flight: the
+    items of :func:`_missions` after home, which becomes ``plannedHomePosition``."""
+    files = []
+    missions = _missions(wps, geo)
+    for k, items in missions:
+        home = items[0][3:]
+        simple = [{"type": "SimpleItem", "autoContinue": True, "command": cmd, "doJumpId": n + 1, "frame": frame,
+                   "params": [*params, lat, lon, alt]}
+                  for n, (cmd, frame, params, lat, lon, alt) in enumerate(items[1:])]
+        doc = {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+               "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": SPEED_MS,
+                           "hoverSpeed": SPEED_MS, "plannedHomePosition": list(home), "items": simple},
+               "geoFence": {"version": 2, "circles": [], "polygons": []},
+               "rallyPoints": {"version": 2, "points": []}}
+        path = _flight_path(out, k, missions[0][0])
+        path.write_text(json.dumps(doc, indent=1))
         files.append(path)
     return files
 
