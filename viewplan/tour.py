@@ -317,7 +317,7 @@ class Tour:
     tour_length: float  # mesh units, the sum of the legs
     closed: bool
     start: list[float]  # (3,) take-off point
-    legs: list[dict]  # {"from", "to" (view index or "start"), "length", "path" [[x, y, z], ...], "flight"}
+    legs: list[dict]  # {"from", "to" (view index or "start"), "length", "path" [[x, y, z], ...], "flight" (from 1)}
     sphere: Sphere
     flights: list[dict] | None = None  # {"views": [...], "length"} when a flight budget is given
     max_flight_length: float | None = None
@@ -382,7 +382,7 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
         for a, b in itertools.pairwise(seq):
             path = leg_path(pts[a], pts[b], sphere)
             legs.append({"from": label(a), "to": label(b), "length": path_length(path), "path": path.tolist(),
-                         "flight": k})
+                         "flight": k + 1})
         order += [label(i) for i in nodes if not (given and i == 0) and label(i) not in order]
     return Tour(order=order, tour_length=float(sum(leg["length"] for leg in legs)), closed=closed,
                 start=start_pt.tolist(), legs=legs, sphere=sphere, flights=flights,

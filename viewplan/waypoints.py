@@ -101,8 +101,9 @@ def enu_to_geodetic(enu: np.ndarray, origin) -> np.ndarray:
 def waypoints(plan: dict, axes: str | None = None) -> list[dict]:
     """The plan's waypoints in flying order.
 
-    Each is ``{"seq", "flight", "kind" ("start" | "view" | "transit" | "land"), "view" (or None),
-    "position" (3,), "target" (3,) or None, "heading_deg", "pitch_deg"}``. A view's target is the
+    Each is ``{"seq", "flight" (from 1, as in every export), "kind" ("start" | "view" | "transit" |
+    "land"), "view" (or None), "position" (3,), "target" (3,) or None, "heading_deg", "pitch_deg"}``.
+    A view's target is the
     point on its optical axis nearest the object's centre; a transit point (a detour around the
     safety sphere) faces along the flight. ``axes``: see :func:`axes_of`.
     """
@@ -127,12 +128,12 @@ def waypoints(plan: dict, axes: str | None = None) -> list[dict]:
     legs = plan.get("legs")
     if not legs:  # no tour: the views in plan order
         for v in plan["views"]:
-            add("view", 0, v, poses[v]["position"], poses[v]["forward"])
+            add("view", 1, v, poses[v]["position"], poses[v]["forward"])
         return out
-    for k, flight in enumerate(_by_flight(legs)):
+    for k, flight in enumerate(_by_flight(legs), start=1):
         first = flight[0]
         src = first["from"]
-        view0 = src if src != "start" and k == 0 else None  # later flights take off from the first view again
+        view0 = src if src != "start" and k == 1 else None  # later flights take off from the first view again
         fwd0 = poses[view0]["forward"] if view0 is not None else _direction(first["path"])
         add("start" if view0 is None else "view", k, view0, first["path"][0], fwd0)
         for leg in flight:
@@ -150,7 +151,7 @@ def waypoints(plan: dict, axes: str | None = None) -> list[dict]:
 def _by_flight(legs: list[dict]) -> list[list[dict]]:
     groups: dict[int, list[dict]] = {}
     for leg in legs:
-        groups.setdefault(leg.get("flight", 0), []).append(leg)
+        groups.setdefault(leg.get("flight", 1), []).append(leg)
     return [groups[k] for k in sorted(groups)]
 
 
@@ -216,7 +217,7 @@ def _json(plan, wps, geo, out, axes, unit_m, **_) -> list[Path]:
             p["lat"], p["lon"], p["alt_m"] = (float(x) for x in g)
     doc = {"frame": {"axes": axes, "units": "mesh units", "metres_per_unit": unit_m,
                      "heading": "degrees clockwise from north", "pitch": "degrees above the horizon"},
-           "n_flights": 1 + max(p["flight"] for p in wps), "tour_length": plan.get("tour_length"), "waypoints": wps}
+           "n_flights": max(p["flight"] for p in wps), "tour_length": plan.get("tour_length"), "waypoints": wps}
     out.write_text(json.dumps(doc, indent=1))
     return [out]
 
@@ -228,7 +229,7 @@ def _kml(plan, wps, geo, out, **_) -> list[Path]:
              f"<name>{escape(plan.get('method', 'viewplan'))} plan: {len(plan['views'])} views</name>"]
     for k in sorted({p["flight"] for p in wps}):
         idx = [i for i, p in enumerate(wps) if p["flight"] == k]
-        lines += ["<Folder>", f"<name>flight {k + 1}</name>"]
+        lines += ["<Folder>", f"<name>flight {k}</name>"]
         for i in idx:
             p, (lat, lon, alt) = wps[i], geo[i]
             if p["kind"] == "transit":
@@ -241,7 +242,7 @@ def _kml(plan, wps, geo, out, **_) -> list[Path]:
                       f"<Point><altitudeMode>absolute</altitudeMode><coordinates>{lon:.9f},{lat:.9f},{alt:.4f}"
                       "</coordinates></Point>", "</Placemark>"]
         coords = " ".join(f"{geo[i, 1]:.9f},{geo[i, 0]:.9f},{geo[i, 2]:.4f}" for i in idx)
-        lines += ["<Placemark>", f"<name>flight {k + 1} path</name>", "<LineString><altitudeMode>absolute"
+        lines += ["<Placemark>", f"<name>flight {k} path</name>", "<LineString><altitudeMode>absolute"
                   f"</altitudeMode><coordinates>{coords}</coordinates></LineString>", "</Placemark>", "</Folder>"]
     lines += ["</Document>", "</kml>"]
     out.write_text("\n".join(lines) + "\n")
@@ -286,7 +287,7 @@ def _missions(wps, geo) -> list[tuple[int, list[tuple]]]:
 
 
 def _flight_path(out: Path, k: int, first: int) -> Path:
-    return out if k == first else out.with_name(f"{out.stem}-flight{k + 1}{out.suffix}")
+    return out if k == first else out.with_name(f"{out.stem}-flight{k}{out.suffix}")
 
 
 def _mavlink(plan, wps, geo, out, **_) -> list[Path]:

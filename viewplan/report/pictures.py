@@ -88,7 +88,7 @@ def _draw_tour(draw, view: Cameras, tour: dict, cameras: Cameras | None, views) 
     flight_colors = [(20, 20, 20), (200, 40, 40), (30, 90, 200), (20, 140, 60), (160, 60, 170)]
     for leg in tour["legs"]:
         xy = _project(view, np.asarray(leg["path"]))
-        draw.line([tuple(p) for p in xy], fill=flight_colors[leg.get("flight", 0) % len(flight_colors)], width=2)
+        draw.line([tuple(p) for p in xy], fill=flight_colors[(leg.get("flight", 1) - 1) % len(flight_colors)], width=2)
     if cameras is not None:
         for rank, v in enumerate(tour["order"], start=1):
             (x, y), = _project(view, cameras.position[[v]])
