@@ -5,7 +5,7 @@ the time limit."""
 import pytest
 
 from viewplan import methods, planners
-from viewplan.planners import best, coverage_of, exact
+from viewplan.planners import best, coverage_of, exact, local
 from viewplan.registry import BEAM_WIDTH, METHODS
 
 from .helpers import brute_force, instance_from_quads, random_instance
@@ -33,22 +33,22 @@ def test_best_is_never_worse_than_any_component_alone(seed):
     for rcc in (1.0, 0.95):
         p = methods.plan(inst, "best", rcc, time_limit=10)
         alone = [planners.heuristic(inst, m, rcc).n_views for m in HEURISTICS]
-        alone.append(len(best.beam(inst, rcc, BEAM_WIDTH, float("inf"))))
+        alone.append(len(local.beam(inst, rcc, BEAM_WIDTH, float("inf"))))
         alone.append(methods.plan(inst, "exact", rcc, time_limit=10).n_views)
         assert p.n_views <= min(alone)
 
 
 def test_two_views_give_way_to_one_that_sees_both():
     inst = instance_from_quads(6, [[0, 1, 2], [3, 4], [5], [3, 4, 5]])
-    assert sorted(best.two_for_one(inst, [0, 1, 2], 1.0, float("inf"))) == [0, 3]
-    assert best.two_for_one(inst, [0, 3], 1.0, float("inf")) == [0, 3]  # nothing left to merge
+    assert sorted(local.two_for_one(inst, [0, 1, 2], 1.0, float("inf"))) == [0, 3]
+    assert local.two_for_one(inst, [0, 3], 1.0, float("inf")) == [0, 3]  # nothing left to merge
 
 
 def test_beam_search_finds_the_lambda_sequence_greedy_misses():
     inst = random_instance(44, views=12)  # best λ sequence: 3 views; greedy from every start: 4
     assert planners.heuristic(inst, "multistart-greedy", 1.0).n_views == 4
-    assert len(best.beam(inst, 1.0, 8, float("inf"))) == 3  # the default width; 6 is not enough
-    assert len(best.beam(inst, 1.0, 6, float("inf"))) == 4
+    assert len(local.beam(inst, 1.0, 8, float("inf"))) == 3  # the default width; 6 is not enough
+    assert len(local.beam(inst, 1.0, 6, float("inf"))) == 4
 
 
 def test_time_limit_and_bad_input():
