@@ -278,3 +278,13 @@ def test_agent_progress_and_bad_spec():
         with pytest.raises(InvalidInputError) as err:
             JobSpec(mesh=mesh, **bad)
         assert err.value.field == name
+
+
+def test_the_client_cli_sends_every_job_option_the_proto_has():
+    from viewplan_client.cli import JOB_OPTIONS
+    from viewplan_proto.v1 import viewplan_pb2 as pb
+
+    sent = {key for key, _ in JOB_OPTIONS.values()} | {"prune", "tour", "tour_closed", "cameras"}
+    proto = {f.name for f in pb.JobSpec.DESCRIPTOR.fields} - {"mesh_id", "intrinsics", "visibility_only"}
+    proto |= {f.name for f in pb.Intrinsics.DESCRIPTOR.fields}
+    assert proto <= sent, proto - sent

@@ -178,3 +178,27 @@ def test_candidates_near_the_surface_are_dropped_and_legs_report_their_clearance
         assert leg["clearance"] == pytest.approx(surface_distance(pts, m).min(), abs=0.1)
     below = [k for k, leg in enumerate(d["legs"]) if leg["clearance"] < 0.6]
     assert any(f"legs {below}" in t for t in d["trace"]) == bool(below)
+
+
+def test_the_service_plans_in_the_scene_frame_of_the_uploaded_file(tmp_path):
+    import viewplan_client as vcl
+
+    from .serving import InProcess
+
+    path = tmp_path / "tower.obj"
+    m = tower(up_axis=1)
+    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    s = InProcess(tmp_path / "data", workers=1)
+    try:
+        with vcl.Client(s.address) as c:
+            job = c.create_job(c.upload_mesh(path), cameras="sphere:30", width=48, height=36, ground="auto",
+                               min_altitude=0.5, gimbal_pitch=(-90, 20), min_clearance=0.2, rcc=0.9)
+            assert c.wait(job, timeout=120)["state"] == "succeeded"
+            result = c.result(job)
+    finally:
+        s.stop()
+    scene_doc = result["scene"]
+    assert (scene_doc["up"], scene_doc["up_source"]) == ("+y", "the .obj convention")  # the upload's file name
+    assert scene_doc["gimbal_pitch"] == [-90.0, 20.0] and scene_doc["min_clearance"] == 0.2
+    assert sum(scene_doc["dropped"].values()) + result["n_candidates"] == 30
+    assert all(p["position"][1] >= 0.5 - 1e-9 for p in result["view_poses"])
