@@ -202,3 +202,38 @@ def test_the_service_plans_in_the_scene_frame_of_the_uploaded_file(tmp_path):
     assert scene_doc["gimbal_pitch"] == [-90.0, 20.0] and scene_doc["min_clearance"] == 0.2
     assert sum(scene_doc["dropped"].values()) + result["n_candidates"] == 30
     assert all(p["position"][1] >= 0.5 - 1e-9 for p in result["view_poses"])
+
+
+def test_a_litchi_mission_flies_the_views_above_the_take_off_point(tmp_path):
+    import csv
+
+    from viewplan import waypoints
+
+    path = tmp_path / "tower.obj"
+    m = tower(up_axis=1)
+    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    spec = JobSpec(mesh=str(path), cameras="orbit:2x8", width=48, height=36, ground="auto", rcc=0.95,
+                   tour_start=(4.0, 0.0, 0.0), cache_dir=str(tmp_path / "cache"))
+    plan = pipeline.run(spec).to_dict()
+    files = waypoints.write(plan, "litchi", tmp_path / "mission.csv", origin=(47.0, 8.0, 400.0))
+    rows = list(csv.reader(open(files[0])))
+    header = rows[0]
+    assert header[:8] == ["latitude", "longitude", "altitude(m)", "heading(deg)", "curvesize(m)", "rotationdir",
+                          "gimbalmode", "gimbalpitchangle"]
+    assert header[8:38] == [f"action{p}{k}" for k in range(1, 16) for p in ("type", "param")]
+    assert header[38:] == ["altitudemode", "speed(m/s)", "poi_latitude", "poi_longitude", "poi_altitude(m)",
+                           "poi_altitudemode", "photo_timeinterval", "photo_distinterval"]
+    body = rows[1:]
+    assert all(len(r) == len(header) for r in body)
+    photos = [r for r in body if r[8] == "1"]
+    assert len(photos) == plan["n_views"]
+    # altitude above take-off: the take-off point is on the ground plane's height 0 here, so each
+    # view's altitude is its height along +y (metres per unit 1)
+    wps = [w for w in waypoints.waypoints(plan) if w["kind"] == "view"]
+    assert [float(r[2]) for r in photos] == pytest.approx([w["position"][1] - 0.0 for w in wps], abs=0.01)
+    assert all(-90 <= float(r[7]) <= 30 for r in body) and all(r[38] == "0" for r in body)
+    # a plan in free space may pitch past Litchi's gimbal: refused, not clipped
+    free = pipeline.run(spec.replace(ground=None, cameras="sphere:30", tour_start=None, tour=True)).to_dict()
+    assert any(w["pitch_deg"] > 30 for w in waypoints.waypoints(free) if w["kind"] == "view")
+    with pytest.raises(InvalidInputError, match="Litchi"):
+        waypoints.write(free, "litchi", tmp_path / "free.csv", origin=(47.0, 8.0, 400.0))

@@ -19,8 +19,8 @@ import numpy as np
 
 from .errors import InvalidInputError
 
-FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "gltf")
-GEO_FORMATS = ("kml", "mavlink", "qgc")
+FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "litchi", "gltf")
+GEO_FORMATS = ("kml", "mavlink", "qgc", "litchi")
 #: The command-line options of :func:`write`, flag -> argparse keywords: one table for ``viewplan
 #: export`` and ``viewplan-client export`` (read by :func:`write_with_options`).
 OPTIONS = {
@@ -189,7 +189,8 @@ def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_
         geo = enu_to_geodetic(enu, lat_lon_alt)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    return {"csv": _csv, "json": _json, "kml": _kml, "mavlink": _mavlink, "qgc": _qgc, "gltf": _gltf}[fmt](
+    return {"csv": _csv, "json": _json, "kml": _kml, "mavlink": _mavlink, "qgc": _qgc, "litchi": _litchi,
+            "gltf": _gltf}[fmt](
         plan, wps, geo, out, axes=axes, unit_m=unit_m, mesh=mesh)
 
 
@@ -209,6 +210,47 @@ def _csv(plan, wps, geo, out, **_) -> list[Path]:
                 row += [f"{geo[i, 0]:.9f}", f"{geo[i, 1]:.9f}", f"{geo[i, 2]:.4f}"]
             w.writerow(row)
     return [out]
+
+
+#: Litchi's mission CSV columns, as its Mission Hub imports and exports them.
+LITCHI_COLUMNS = ("latitude", "longitude", "altitude(m)", "heading(deg)", "curvesize(m)", "rotationdir", "gimbalmode",
+                  "gimbalpitchangle", *(f"action{part}{k}" for k in range(1, 16) for part in ("type", "param")),
+                  "altitudemode", "speed(m/s)", "poi_latitude", "poi_longitude", "poi_altitude(m)",
+                  "poi_altitudemode", "photo_timeinterval", "photo_distinterval")
+LITCHI_TAKE_PHOTO, LITCHI_NO_ACTION = 1, -1
+#: The pitch range Litchi accepts for a gimbal (degrees).
+LITCHI_PITCH = (-90.0, 30.0)
+
+
+def _litchi(plan, wps, geo, out, **_) -> list[Path]:
+    """Litchi mission CSV, one per flight: the view and transit waypoints (Litchi takes off and lands
+    itself) at their altitude above the take-off point (``altitudemode`` 0), heading, gimbal pitch
+    interpolated between waypoints (``gimbalmode`` 2), and one photo at each view."""
+    files = []
+    flights = sorted({p["flight"] for p in wps})
+    for k in flights:
+        idx = [i for i, p in enumerate(wps) if p["flight"] == k]
+        home = geo[idx[0]]
+        pitch = [wps[i]["pitch_deg"] for i in idx if wps[i]["kind"] == "view"]
+        if pitch and not (LITCHI_PITCH[0] <= min(pitch) and max(pitch) <= LITCHI_PITCH[1]):
+            raise InvalidInputError(f"flight {k}: a view's gimbal pitch ({min(pitch):.1f}..{max(pitch):.1f} degrees) "
+                                    "is outside Litchi's -90..30; plan with a ground (its gimbal limits "
+                                    "default to that range)", "format")
+        path = _flight_path(out, k, flights[0])
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(LITCHI_COLUMNS)
+            for i in idx:
+                p = wps[i]
+                if p["kind"] in ("start", "land"):
+                    continue
+                actions = [LITCHI_TAKE_PHOTO, 0] if p["kind"] == "view" else [LITCHI_NO_ACTION, 0]
+                actions += [LITCHI_NO_ACTION, 0] * 14
+                w.writerow([f"{geo[i, 0]:.9f}", f"{geo[i, 1]:.9f}", f"{geo[i, 2] - home[2]:.3f}",
+                            f"{p['heading_deg']:.2f}", 0, 0, 2, f"{p['pitch_deg']:.2f}", *actions, 0,
+                            f"{SPEED_MS:g}", 0, 0, 0, 0, -1, -1])
+        files.append(path)
+    return files
 
 
 def _json(plan, wps, geo, out, axes, unit_m, **_) -> list[Path]:
