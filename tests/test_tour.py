@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from viewplan import cameras as vc
 from viewplan import tour as vt
 from viewplan import waypoints
 from viewplan.errors import InvalidInputError
@@ -347,3 +348,31 @@ def test_export_gltf_draws_the_tour_and_the_frusta(planned):
     assert sum(name.startswith("view ") for name in meshes) == plan["n_views"]
     for path in (out, tmp / "out.glb"):  # both open in a third-party reader
         assert len(trimesh.load(path).geometry) == len(meshes)
+
+
+def test_max_waypoints_gives_the_fewest_flights_of_at_most_that_many_waypoints():
+    rng = np.random.default_rng(3)
+    for trial in range(20):  # small: against brute force over every partition into capped flights
+        d = rng.uniform(1, 10, (7, 7))
+        d = (d + d.T) / 2
+        np.fill_diagonal(d, 0)
+        cap = int(rng.integers(1, 5))
+        flights = vt.split_flights(d, math.inf, cap)
+        assert sorted(n for f in flights for n in f[1:]) == list(range(1, 7)), trial
+        assert all(len(f) - 1 <= cap for f in flights)
+        assert len(flights) == math.ceil(6 / cap), trial  # no length budget: only the cap binds
+    # a 150-view plan on a sphere of cameras, no detours (the safety sphere is small): two missions of 99
+    pts = vc.fibonacci_sphere(150) * 10.0
+    t = vt.plan_tour(list(range(150)), pts, vt.Sphere(np.zeros(3), 1.0), start=(0.0, 0.0, -12.0), max_waypoints=99)
+    per_flight = {}
+    for leg in t.legs:
+        per_flight[leg["flight"]] = per_flight.get(leg["flight"], 0) + len(leg["path"]) - 2 + (leg["to"] != "start")
+    assert len(t.flights) == 2 and max(per_flight.values()) <= 99
+    assert sorted(v for f in t.flights for v in f["views"]) == list(range(150))
+    # detour points count too: around a big sphere the same cap needs more flights or fewer views each
+    few = vc.fibonacci_sphere(40) * 10.0
+    wide = vt.plan_tour(list(range(40)), few, vt.Sphere(np.zeros(3), 9.8), start=(0.0, 0.0, -12.0), max_waypoints=60)
+    counts = {}
+    for leg in wide.legs:
+        counts[leg["flight"]] = counts.get(leg["flight"], 0) + len(leg["path"]) - 2 + (leg["to"] != "start")
+    assert any(len(leg["path"]) > 2 for leg in wide.legs) and max(counts.values()) <= 60 and len(wide.flights) >= 3

@@ -102,7 +102,7 @@ def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
     center, radius = vis.mesh.bounding_sphere
     sphere = Sphere(center, max(0.0, radius + spec.tour_margin))
     out = plan_tour(plan.views, vis.cameras.position, sphere, spec.tour_start, spec.tour_closed,
-                    spec.max_flight_length)
+                    spec.max_flight_length, spec.max_waypoints)
     if spec.min_clearance is not None:
         near = []
         for k, leg in enumerate(out.legs):

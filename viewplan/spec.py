@@ -122,6 +122,9 @@ class JobSpec:
     #: Split the tour into the fewest closed flights from the start, each at most this long.
     max_flight_length: float | None = _opt(None, "longest flight, start to start (unset: one flight)",
                                            "mesh units")
+    #: Flight apps cap a mission's waypoints (DJI Fly: 99): flights of at most this many views and
+    #: detour points; implies ``tour``.
+    max_waypoints: int | None = _opt(None, "most waypoints in one flight (unset: no limit)")
     #: Stop after the visibility matrix (no plan).
     visibility_only: bool = _opt(False, "compute the visibility matrix only")
     #: Write the agent's learning-curve and return plots to this folder.
@@ -193,6 +196,8 @@ class JobSpec:
         if not (is_finite(self.min_altitude) and 0 <= self.min_altitude <= MAX_COORD):
             raise InvalidInputError(f"must be a number of mesh units in [0, 1e9], got {self.min_altitude!r}",
                                     "min_altitude")
+        if self.max_waypoints is not None and not (is_int(self.max_waypoints) and 1 <= self.max_waypoints <= 10**6):
+            raise InvalidInputError(f"must be an integer in [1, 1000000], got {self.max_waypoints!r}", "max_waypoints")
         if self.min_clearance is not None and not (is_finite(self.min_clearance)
                                                    and 0 < self.min_clearance <= MAX_COORD):
             raise InvalidInputError(f"must be a positive number of mesh units, got {self.min_clearance!r}",
@@ -225,7 +230,8 @@ class JobSpec:
 
     @property
     def wants_tour(self) -> bool:
-        return self.tour or self.tour_start is not None or self.max_flight_length is not None
+        return self.tour or self.tour_start is not None or self.max_flight_length is not None \
+            or self.max_waypoints is not None
 
     def plan_method(self) -> tuple[registry.Method, float | None]:
         """The registry entry of ``method`` and its argument (``lambda-greedy:0.5`` -> 0.5)."""

@@ -222,8 +222,9 @@ def solve(d: np.ndarray, closed: bool = True) -> list[int]:
     return min((found, nn), key=lambda o: tour_cost(d, o, closed))
 
 
-def split_flights(d: np.ndarray, budget: float) -> list[list[int]]:
-    """The fewest closed flights from node 0 that visit every other node, each of length <= budget.
+def split_flights(d: np.ndarray, budget: float, cap: int | None = None) -> list[list[int]]:
+    """The fewest closed flights from node 0 that visit every other node, each of length <= budget
+    and (``cap``) over at most that many nodes.
 
     Exact (then the shortest total length among the fewest) up to :data:`EXACT_MAX` other nodes, by
     dynamic programming over subsets; above, the optimal split of a good tour into consecutive
@@ -233,11 +234,11 @@ def split_flights(d: np.ndarray, budget: float) -> list[list[int]]:
     if k == 0:
         return []
     if k <= EXACT_MAX:
-        return _exact_flights(d, budget)
+        return _exact_flights(d, budget, cap)
     tour = solve(d, closed=True)[1:]
     best = None
     for seq in (tour, tour[::-1]):
-        flights = _split_sequence(d, seq, budget)
+        flights = _split_sequence(d, seq, budget, cap)
         total = sum(tour_cost(d, f, True) for f in flights)
         if best is None or (len(flights), total) < best[0]:
             best = ((len(flights), total), flights)
@@ -251,13 +252,16 @@ def solve_sub(d: np.ndarray, nodes: list[int]) -> list[int]:
     return [idx[i] for i in order]
 
 
-def _split_sequence(d: np.ndarray, seq: list[int], budget: float) -> list[list[int]]:
-    """Cut ``seq`` into consecutive closed flights: fewest, then shortest total (exact DP)."""
+def _split_sequence(d: np.ndarray, seq: list[int], budget: float, cap: int | None = None) -> list[list[int]]:
+    """Cut ``seq`` into consecutive closed flights of at most ``cap`` nodes: fewest, then shortest
+    total (exact DP)."""
     n = len(seq)
     best = [(0, 0.0, -1)] + [(math.inf, math.inf, -1)] * n  # (flights, length, cut) over prefixes
     for end in range(1, n + 1):
         inner = 0.0
         for start in range(end, 0, -1):  # flight over seq[start-1 : end]
+            if cap is not None and end - start + 1 > cap:
+                break
             if start < end:
                 inner += d[seq[start - 1], seq[start]]
             length = d[0, seq[start - 1]] + inner + d[seq[end - 1], 0]
@@ -276,12 +280,14 @@ def _split_sequence(d: np.ndarray, seq: list[int], budget: float) -> list[list[i
     return flights[::-1]
 
 
-def _exact_flights(d: np.ndarray, budget: float) -> list[list[int]]:
+def _exact_flights(d: np.ndarray, budget: float, cap: int | None = None) -> list[list[int]]:
     k = len(d) - 1
     cost, parent = held_karp(d)
     closed = cost + d[1:, 0][None, :]
     closed_best = closed.min(axis=1)  # shortest closed flight over each subset
     feasible = closed_best <= budget * (1 + 1e-12)
+    if cap is not None:
+        feasible &= np.array([bin(m).count("1") <= cap for m in range(1 << k)])
     full = (1 << k) - 1
     # (flights, length) to cover each mask; partitions enumerated by the subset holding its lowest bit
     value = [(math.inf, math.inf)] * (1 << k)
@@ -321,6 +327,7 @@ class Tour:
     sphere: Sphere
     flights: list[dict] | None = None  # {"views": [...], "length"} when a flight budget is given
     max_flight_length: float | None = None
+    max_waypoints: int | None = None
 
     def to_dict(self) -> dict:
         d = {"order": self.order, "tour_length": self.tour_length, "tour_closed": self.closed,
@@ -329,11 +336,12 @@ class Tour:
         if self.flights is not None:
             d["flights"] = self.flights
             d["max_flight_length"] = self.max_flight_length
+            d["max_waypoints"] = self.max_waypoints
         return d
 
 
 def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: bool = True,
-              max_flight_length: float | None = None) -> Tour:
+              max_flight_length: float | None = None, max_waypoints: int | None = None) -> Tour:
     """Order the views ``views`` (whose camera positions are ``positions`` (V, 3)) into a tour.
 
     Parameters
@@ -344,6 +352,9 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
         Return to the start at the end.
     max_flight_length : float or None
         Split into the fewest flights, each from the start and back within this length.
+    max_waypoints : int or None
+        ... and each with at most this many waypoints (views and detour points, take-off and landing
+        not counted), as flight apps limit a mission.
 
     Raises
     ------
@@ -360,33 +371,55 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
     _check_outside(pts, views, given, sphere)
     d = distance_matrix(pts, sphere)
     label = (lambda i: "start" if i == 0 else views[i - 1]) if given else (lambda i: views[i])
+    def legs_of(node_orders):
+        legs, order = [], []
+        for k, nodes in enumerate(node_orders):
+            seq = list(nodes) + ([nodes[0]] if closed and len(nodes) > 1 else [])
+            for a, b in itertools.pairwise(seq):
+                path = leg_path(pts[a], pts[b], sphere)
+                legs.append({"from": label(a), "to": label(b), "length": path_length(path), "path": path.tolist(),
+                             "flight": k + 1})
+            order += [label(i) for i in nodes if not (given and i == 0) and label(i) not in order]
+        return legs, order
+
     flights = None
-    if max_flight_length is not None:
+    if max_flight_length is not None or max_waypoints is not None:
         if not closed:
             raise InvalidInputError("flights start and end at the start point; ask for a closed tour", "tour_closed")
+        budget = math.inf if max_flight_length is None else max_flight_length
         out_back = d[0] * 2
         worst = int(out_back.argmax())
-        if out_back[worst] > max_flight_length * (1 + 1e-12):
+        if out_back[worst] > budget * (1 + 1e-12):
             raise InvalidInputError(f"must be at least {out_back[worst]:.6g} mesh units: the out-and-back flight "
                                     f"to view {label(worst)} is that long", "max_flight_length")
-        groups = split_flights(d, max_flight_length) or [[0]]
+        cap = max_waypoints
+        while True:  # detours add waypoints: fewer views per flight until every flight fits
+            groups = split_flights(d, budget, cap) or [[0]]
+            legs, order = legs_of(groups)
+            most = max(_waypoints_per_flight(legs).values(), default=0)
+            if max_waypoints is None or most <= max_waypoints:
+                break
+            if cap == 1:
+                raise InvalidInputError(f"must be at least {most}: one view and its detours take that many "
+                                        "waypoints", "max_waypoints")
+            cap = min(cap, len(d))
+            cap = max(1, min(cap - 1, cap * max_waypoints // most))  # views in the share the detours leave
         # without a take-off point the first view is the start: flown by the first flight only
         flights = [{"views": [label(i) for i in g if i != 0 or (not given and k == 0)], "length": tour_cost(d, g, True)}
                    for k, g in enumerate(groups)]
-        node_orders = groups
     else:
-        node_orders = [solve(d, closed)]
-    legs, order = [], []
-    for k, nodes in enumerate(node_orders):
-        seq = list(nodes) + ([nodes[0]] if closed and len(nodes) > 1 else [])
-        for a, b in itertools.pairwise(seq):
-            path = leg_path(pts[a], pts[b], sphere)
-            legs.append({"from": label(a), "to": label(b), "length": path_length(path), "path": path.tolist(),
-                         "flight": k + 1})
-        order += [label(i) for i in nodes if not (given and i == 0) and label(i) not in order]
+        legs, order = legs_of([solve(d, closed)])
     return Tour(order=order, tour_length=float(sum(leg["length"] for leg in legs)), closed=closed,
                 start=start_pt.tolist(), legs=legs, sphere=sphere, flights=flights,
-                max_flight_length=max_flight_length)
+                max_flight_length=max_flight_length, max_waypoints=max_waypoints)
+
+
+def _waypoints_per_flight(legs: list[dict]) -> dict[int, int]:
+    """Flight -> its views and detour points (every leg's end but the landing, and its path's inner points)."""
+    out: dict[int, int] = {}
+    for leg in legs:
+        out[leg["flight"]] = out.get(leg["flight"], 0) + len(leg["path"]) - 2 + (leg["to"] != "start")
+    return out
 
 
 def _check_outside(pts: np.ndarray, views: list[int], given: bool, sphere: Sphere) -> None:

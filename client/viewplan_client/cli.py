@@ -38,7 +38,8 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
                "--beam-width": ("beam_width", int), "--views-per-face": ("views_per_face", int),
                "--up": ("up", str), "--ground": ("ground", str), "--min-altitude": ("min_altitude", float),
                "--gimbal-pitch": ("gimbal_pitch", _numbers), "--min-clearance": ("min_clearance", float),
-               "--camera": ("camera", str), "--gsd": ("gsd_mm", float), "--unit": ("metres_per_unit", float)}
+               "--camera": ("camera", str), "--gsd": ("gsd_mm", float), "--unit": ("metres_per_unit", float),
+               "--max-waypoints": ("max_waypoints", int)}
 
 
 def camera_option(value: str | None):
