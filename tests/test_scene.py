@@ -237,3 +237,29 @@ def test_a_litchi_mission_flies_the_views_above_the_take_off_point(tmp_path):
     assert any(w["pitch_deg"] > 30 for w in waypoints.waypoints(free) if w["kind"] == "view")
     with pytest.raises(InvalidInputError, match="Litchi"):
         waypoints.write(free, "litchi", tmp_path / "free.csv", origin=(47.0, 8.0, 400.0))
+
+
+def test_transforms_json_holds_each_view_s_camera_to_world_in_the_nerfstudio_convention(tmp_path):
+    import json
+
+    from viewplan import waypoints
+
+    m = tower(up_axis=2)
+    plan = pipeline.run(JobSpec(mesh=m, cameras="sphere:20", width=64, height=48, camera="mavic3", rcc=0.9,
+                                cache_dir=str(tmp_path / "cache"))).to_dict()
+    out = waypoints.write(plan, "transforms", tmp_path / "transforms.json", unit_m=2.0)[0]
+    doc = json.loads(out.read_text())
+    assert (doc["w"], doc["h"]) == (5280, 3956) and doc["camera_model"] == "OPENCV"
+    yfov = np.radians(plan["camera"]["yfov_deg"])
+    assert doc["fl_y"] == pytest.approx(0.5 * 3956 / np.tan(yfov / 2))
+    assert sorted(f["view"] for f in doc["frames"]) == sorted(plan["views"])
+    poses = {p["view"]: p for p in plan["view_poses"]}
+    for f in doc["frames"]:
+        c2w = np.array(f["transform_matrix"])
+        r = c2w[:3, :3]
+        assert np.allclose(r.T @ r, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(r), 1.0)
+        assert np.allclose(-r[:, 2], poses[f["view"]]["forward"])  # looks down its -z
+        assert np.allclose(c2w[:3, 3], 2.0 * np.array(poses[f["view"]]["position"]))  # metres
+        # the object's centre is in front of the camera: negative z in camera coordinates
+        centre = np.linalg.inv(c2w) @ np.append(2.0 * np.array(plan["object"]["center"]), 1.0)
+        assert centre[2] < 0

@@ -88,7 +88,7 @@ def draw(result, path, **options):
 
 
 def export(result, fmt: str, out, axes: str | None = None, origin=None, unit_m: float = 1.0):
-    """Write the plan's waypoints as ``fmt`` (csv, json, kml, mavlink, qgc, litchi, gltf) to ``out``; returns the
+    """Write the plan's waypoints as ``fmt`` (:data:`viewplan.waypoints.FORMATS`) to ``out``; returns the
     files written. ``result`` is a :class:`~viewplan.pipeline.Result` or its ``to_dict()`` (a plan JSON).
     ``axes`` (unset: from the plan's scene up), ``origin`` (lat,lon,alt) and ``unit_m`` (metres per
     mesh unit) place it on Earth (:func:`viewplan.waypoints.write`, docs/flights.md).

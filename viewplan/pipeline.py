@@ -65,7 +65,8 @@ class Result:
         center, radius = self.visibility.mesh.bounding_sphere
         d = {**self.plan.to_dict(), **self.provenance, "view_face_counts": counts[self.plan.views].tolist(),
              "view_poses": view_poses(self.visibility.cameras, self.plan.views),
-             "object": {"center": center.tolist(), "radius": radius}}
+             "object": {"center": center.tolist(), "radius": radius},
+             "image": {"width": self.visibility.cameras.width, "height": self.visibility.cameras.height}}
         if self.tour is not None:
             d.update(self.tour.to_dict())
         if self.scene is not None:

@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import InvalidInputError
 
-FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "litchi", "gltf")
+FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "litchi", "gltf", "transforms")
 GEO_FORMATS = ("kml", "mavlink", "qgc", "litchi")
 #: The command-line options of :func:`write`, flag -> argparse keywords: one table for ``viewplan
 #: export`` and ``viewplan-client export`` (read by :func:`write_with_options`).
@@ -190,7 +190,7 @@ def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     return {"csv": _csv, "json": _json, "kml": _kml, "mavlink": _mavlink, "qgc": _qgc, "litchi": _litchi,
-            "gltf": _gltf}[fmt](
+            "gltf": _gltf, "transforms": _transforms}[fmt](
         plan, wps, geo, out, axes=axes, unit_m=unit_m, mesh=mesh)
 
 
@@ -251,6 +251,31 @@ def _litchi(plan, wps, geo, out, **_) -> list[Path]:
                             f"{SPEED_MS:g}", 0, 0, 0, 0, -1, -1])
         files.append(path)
     return files
+
+
+def _transforms(plan, wps, geo, out, unit_m, **_) -> list[Path]:
+    """``transforms.json`` in the nerfstudio convention, for NeRF or Gaussian-splatting capture: one
+    pinhole intrinsics block (the physical camera's image size when the plan has one, else the rendered
+    size) and each view's camera-to-world matrix (OpenGL axes: x right, y up, looking down -z), in
+    flying order, positions in metres (``unit_m`` per mesh unit)."""
+    cam = plan.get("camera") or {}
+    w, h = (cam["width_px"], cam["height_px"]) if cam else (plan["image"]["width"], plan["image"]["height"])
+    poses = {p["view"]: p for p in plan["view_poses"]}
+    order = [p["view"] for p in wps if p["kind"] == "view"]
+    frames = []
+    for v in order:
+        pose = poses[v]
+        fwd, up = np.asarray(pose["forward"], float), np.asarray(pose["up"], float)
+        right = np.cross(fwd, up)
+        c2w = np.eye(4)
+        c2w[:3, 0], c2w[:3, 1], c2w[:3, 2] = right / np.linalg.norm(right), up, -fwd
+        c2w[:3, 3] = np.asarray(pose["position"], float) * unit_m
+        frames.append({"file_path": f"images/view_{v:05d}.jpg", "view": v, "transform_matrix": c2w.tolist()})
+    fl = 0.5 * h / math.tan(math.radians(poses[order[0]]["yfov_deg"]) / 2)
+    doc = {"camera_model": "OPENCV", "w": int(w), "h": int(h), "fl_x": fl, "fl_y": fl, "cx": w / 2, "cy": h / 2,
+           "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0, "frames": frames}
+    out.write_text(json.dumps(doc, indent=1))
+    return [out]
 
 
 def _json(plan, wps, geo, out, axes, unit_m, **_) -> list[Path]:

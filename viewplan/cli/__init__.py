@@ -68,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="model file (.npz)")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("export", help="write a plan's waypoints as csv, json, kml, mavlink, qgc, litchi or gltf")
+    p = sub.add_parser("export", help="write a plan's waypoints as " + ", ".join(waypoints.FORMATS))
     p.add_argument("plan", help="a plan JSON (viewplan plan --json)")
     for name, options in waypoints.OPTIONS.items():
         p.add_argument(name, **options)
