@@ -14,6 +14,14 @@ from viewplan.errors import InvalidInputError
 from viewplan.spec import JobSpec
 
 
+def tower_file(folder, up_axis: int = 1, suffix: str = ".obj"):
+    """:func:`tower` written to ``folder/tower.SUFFIX``."""
+    path = folder / f"tower{suffix}"
+    m = tower(up_axis)
+    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    return path
+
+
 def tower(up_axis: int = 1) -> vm.Mesh:
     """A 1 x 3 x 1 box standing on the ground (height 0 to 3) along axis ``up_axis``."""
     extents = [1.0, 1.0, 1.0]
@@ -41,10 +49,8 @@ def test_a_hemisphere_is_the_half_above_the_centre_along_up():
 
 
 def test_candidates_below_the_floor_or_past_the_gimbal_are_dropped_and_counted(tmp_path):
-    m = tower(up_axis=1)
-    path = tmp_path / "tower.obj"
-    trimesh.Trimesh(m.vertices, m.faces).export(path)
-    all_cams = vc.generate("sphere:60", m, 64, 48, up=(0.0, 1.0, 0.0))
+    path = tower_file(tmp_path)
+    all_cams = vc.generate("sphere:60", tower(up_axis=1), 64, 48, up=(0.0, 1.0, 0.0))
     height, pitch = all_cams.position[:, 1], scene.pitch_deg(all_cams.forward, np.array([0.0, 1.0, 0.0]))
     low = height < -1.5 + 0.25
     steep = ~low & (pitch > 30.0 + 1e-9)
@@ -82,9 +88,7 @@ def test_orbit_rings_fly_above_the_floor_level_or_looking_down_and_upright():
 
 
 def test_the_cli_plans_an_orbit_over_the_ground_and_says_what_it_dropped(tmp_path, capsys):
-    path = tmp_path / "tower.obj"
-    m = tower(up_axis=1)
-    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    path = tower_file(tmp_path)
     args = ["plan", str(path), "--cameras", "orbit:2x10", "--width", "64", "--height", "48", "--ground", "auto",
             "--min-altitude", "0.5", "--gimbal-pitch", "-90,30", "--rcc", "0.9", "--jobs", "1"]
     assert main(args) == 0
@@ -131,9 +135,7 @@ def test_the_service_carries_the_scene_fields():
 def test_waypoints_take_their_axes_from_the_plan_s_scene(tmp_path):
     from viewplan import waypoints
 
-    path = tmp_path / "tower.obj"
-    m = tower(up_axis=1)
-    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    path = tower_file(tmp_path)
     plan = pipeline.run(JobSpec(mesh=str(path), cameras="orbit:2x8", width=64, height=48, ground="auto",
                                 rcc=0.9, cache_dir=str(tmp_path / "cache"))).to_dict()
     assert plan["scene"]["up"] == "+y" and waypoints.axes_of(plan, None) == "EUS"
@@ -185,9 +187,7 @@ def test_the_service_plans_in_the_scene_frame_of_the_uploaded_file(tmp_path):
 
     from .serving import InProcess
 
-    path = tmp_path / "tower.obj"
-    m = tower(up_axis=1)
-    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    path = tower_file(tmp_path)
     s = InProcess(tmp_path / "data", workers=1)
     try:
         with vcl.Client(s.address) as c:
@@ -209,9 +209,7 @@ def test_a_litchi_mission_flies_the_views_above_the_take_off_point(tmp_path):
 
     from viewplan import waypoints
 
-    path = tmp_path / "tower.obj"
-    m = tower(up_axis=1)
-    trimesh.Trimesh(m.vertices, m.faces).export(path)
+    path = tower_file(tmp_path)
     spec = JobSpec(mesh=str(path), cameras="orbit:2x8", width=48, height=36, ground="auto", rcc=0.95,
                    tour_start=(4.0, 0.0, 0.0), cache_dir=str(tmp_path / "cache"))
     plan = pipeline.run(spec).to_dict()

@@ -350,6 +350,15 @@ def test_export_gltf_draws_the_tour_and_the_frusta(planned):
         assert len(trimesh.load(path).geometry) == len(meshes)
 
 
+def waypoints_per_flight(t) -> dict[int, int]:
+    """Flight -> its views and detour points, counted from the legs: every leg's end but the landing,
+    and the inner points of its path."""
+    out: dict[int, int] = {}
+    for leg in t.legs:
+        out[leg["flight"]] = out.get(leg["flight"], 0) + len(leg["path"]) - 2 + (leg["to"] != "start")
+    return out
+
+
 def test_max_waypoints_gives_the_fewest_flights_of_at_most_that_many_waypoints():
     rng = np.random.default_rng(3)
     for trial in range(20):  # small: against brute force over every partition into capped flights
@@ -364,15 +373,10 @@ def test_max_waypoints_gives_the_fewest_flights_of_at_most_that_many_waypoints()
     # a 150-view plan on a sphere of cameras, no detours (the safety sphere is small): two missions of 99
     pts = vc.fibonacci_sphere(150) * 10.0
     t = vt.plan_tour(list(range(150)), pts, vt.Sphere(np.zeros(3), 1.0), start=(0.0, 0.0, -12.0), max_waypoints=99)
-    per_flight = {}
-    for leg in t.legs:
-        per_flight[leg["flight"]] = per_flight.get(leg["flight"], 0) + len(leg["path"]) - 2 + (leg["to"] != "start")
-    assert len(t.flights) == 2 and max(per_flight.values()) <= 99
+    assert len(t.flights) == 2 and max(waypoints_per_flight(t).values()) <= 99
     assert sorted(v for f in t.flights for v in f["views"]) == list(range(150))
     # detour points count too: around a big sphere the same cap needs more flights or fewer views each
     few = vc.fibonacci_sphere(40) * 10.0
     wide = vt.plan_tour(list(range(40)), few, vt.Sphere(np.zeros(3), 9.8), start=(0.0, 0.0, -12.0), max_waypoints=60)
-    counts = {}
-    for leg in wide.legs:
-        counts[leg["flight"]] = counts.get(leg["flight"], 0) + len(leg["path"]) - 2 + (leg["to"] != "start")
-    assert any(len(leg["path"]) > 2 for leg in wide.legs) and max(counts.values()) <= 60 and len(wide.flights) >= 3
+    assert any(len(leg["path"]) > 2 for leg in wide.legs) and len(wide.flights) >= 3
+    assert max(waypoints_per_flight(wide).values()) <= 60

@@ -227,16 +227,14 @@ def _litchi(plan, wps, geo, out, **_) -> list[Path]:
     itself) at their altitude above the take-off point (``altitudemode`` 0), heading, gimbal pitch
     interpolated between waypoints (``gimbalmode`` 2), and one photo at each view."""
     files = []
-    flights = sorted({p["flight"] for p in wps})
-    for k in flights:
-        idx = [i for i, p in enumerate(wps) if p["flight"] == k]
+    for k, idx in _flights(wps):
         home = geo[idx[0]]
         pitch = [wps[i]["pitch_deg"] for i in idx if wps[i]["kind"] == "view"]
         if pitch and not (LITCHI_PITCH[0] <= min(pitch) and max(pitch) <= LITCHI_PITCH[1]):
             raise InvalidInputError(f"flight {k}: a view's gimbal pitch ({min(pitch):.1f}..{max(pitch):.1f} degrees) "
                                     "is outside Litchi's -90..30; plan with a ground (its gimbal limits "
                                     "default to that range)", "format")
-        path = _flight_path(out, k, flights[0])
+        path = _flight_path(out, k)
         with open(path, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(LITCHI_COLUMNS)
@@ -294,8 +292,7 @@ def _kml(plan, wps, geo, out, **_) -> list[Path]:
 
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', '<kml xmlns="http://www.opengis.net/kml/2.2">', "<Document>",
              f"<name>{escape(plan.get('method', 'viewplan'))} plan: {len(plan['views'])} views</name>"]
-    for k in sorted({p["flight"] for p in wps}):
-        idx = [i for i, p in enumerate(wps) if p["flight"] == k]
+    for k, idx in _flights(wps):
         lines += ["<Folder>", f"<name>flight {k}</name>"]
         for i in idx:
             p, (lat, lon, alt) = wps[i], geo[i]
@@ -330,8 +327,7 @@ def _missions(wps, geo) -> list[tuple[int, list[tuple]]]:
     altitude), take-off to the first waypoint's height, the speed, then every waypoint at its altitude
     above home, each view with its gimbal pitch and one picture, and return to launch."""
     out = []
-    for k in sorted({p["flight"] for p in wps}):
-        idx = [i for i, p in enumerate(wps) if p["flight"] == k]
+    for k, idx in _flights(wps):
         home = geo[idx[0]]
         items = [(NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, 0), *home)]  # home: the take-off point
         todo = idx[1:] if wps[idx[0]]["kind"] == "start" else idx
@@ -353,8 +349,17 @@ def _missions(wps, geo) -> list[tuple[int, list[tuple]]]:
     return out
 
 
-def _flight_path(out: Path, k: int, first: int) -> Path:
-    return out if k == first else out.with_name(f"{out.stem}-flight{k}{out.suffix}")
+def _flights(wps: list[dict]) -> list[tuple[int, list[int]]]:
+    """(flight number, indices of its waypoints in ``wps``) per flight, in order."""
+    groups: dict[int, list[int]] = {}
+    for i, p in enumerate(wps):
+        groups.setdefault(p["flight"], []).append(i)
+    return sorted(groups.items())
+
+
+def _flight_path(out: Path, k: int) -> Path:
+    """Flight 1 goes to ``out``, flight k to ``NAME-flightK.ext`` beside it."""
+    return out if k == 1 else out.with_name(f"{out.stem}-flight{k}{out.suffix}")
 
 
 def _mavlink(plan, wps, geo, out, **_) -> list[Path]:
@@ -364,7 +369,7 @@ def _mavlink(plan, wps, geo, out, **_) -> list[Path]:
     for k, items in missions:
         rows = [[n, 1 if n == 0 else 0, frame, cmd, *(str(x) for x in params), f"{lat:.9f}", f"{lon:.9f}",
                  f"{alt:.4f}", 1] for n, (cmd, frame, params, lat, lon, alt) in enumerate(items)]
-        path = _flight_path(out, k, missions[0][0])
+        path = _flight_path(out, k)
         path.write_text("QGC WPL 110\n" + "".join("\t".join(str(x) for x in r) + "\n" for r in rows))
         files.append(path)
     return files
@@ -385,7 +390,7 @@ def _qgc(plan, wps, geo, out, **_) -> list[Path]:
                            "hoverSpeed": SPEED_MS, "plannedHomePosition": list(home), "items": simple},
                "geoFence": {"version": 2, "circles": [], "polygons": []},
                "rallyPoints": {"version": 2, "points": []}}
-        path = _flight_path(out, k, missions[0][0])
+        path = _flight_path(out, k)
         path.write_text(json.dumps(doc, indent=1))
         files.append(path)
     return files
