@@ -158,6 +158,19 @@ def test_surface_distances_are_exact_on_a_box():
     assert np.allclose(surface_distance(p, m), expected, atol=1e-12)
 
 
+def test_the_nearest_face_is_found_beyond_the_nearest_centroids():
+    from viewplan.clearance import surface_distance
+
+    # a point 0.5 above a big triangle whose centroid is far away, and 1.5 below 12 tiny triangles
+    # whose centroids are all nearer than the big one's: the answer comes from the second stage
+    big = [(-10.0, -10.0, 0.0), (10.0, -10.0, 0.0), (0.0, 10.0, 0.0)]
+    tiny = [[(x, 5.0 + y, 2.0), (x + 0.01, 5.0 + y, 2.0), (x, 5.01 + y, 2.0)]
+            for x in np.linspace(-0.3, 0.3, 4) for y in np.linspace(-0.3, 0.3, 3)]
+    v = np.array([big, *tiny]).reshape(-1, 3)
+    m = vm.from_arrays(v, np.arange(len(v)).reshape(-1, 3))
+    assert surface_distance([(0.0, 5.0, 0.5)], m) == pytest.approx([0.5], abs=1e-12)
+
+
 def test_candidates_near_the_surface_are_dropped_and_legs_report_their_clearance(tmp_path):
     from viewplan.clearance import path_points, surface_distance
 

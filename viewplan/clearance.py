@@ -58,17 +58,24 @@ def surface_distance(points, mesh: Mesh) -> np.ndarray:
     k = min(8, len(centers))
     _, near = tree.query(points, k=k)
     near = np.asarray(near).reshape(len(points), k)
-    out = np.empty(len(points))
-    for i, p in enumerate(points):
-        q = np.broadcast_to(p, (k, 3))
-        upper = np.linalg.norm(closest_on_triangles(q, *tri[near[i]].transpose(1, 0, 2)) - q, axis=1).min()
-        cand = np.asarray(tree.query_ball_point(p, upper + reach), dtype=np.int64)
-        if len(cand):
-            q = np.broadcast_to(p, (len(cand), 3))
-            upper = min(upper, np.linalg.norm(closest_on_triangles(q, *tri[cand].transpose(1, 0, 2)) - q,
-                                              axis=1).min())
-        out[i] = upper
-    return out
+    upper = _distances(np.repeat(points, k, axis=0), tri[near.ravel()]).reshape(len(points), k).min(axis=1)
+    # every triangle that could be nearer: its centroid within the upper bound plus the largest reach
+    cand = tree.query_ball_point(points, upper + reach)
+    counts = np.array([len(c) for c in cand])
+    if counts.sum() == 0:
+        return upper
+    faces = np.concatenate([np.asarray(c, dtype=np.int64) for c in cand])
+    d = _distances(np.repeat(points, counts, axis=0), tri[faces])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    has = counts > 0
+    best = np.full(len(points), np.inf)
+    best[has] = np.minimum.reduceat(d, starts[has])
+    return np.minimum(upper, best)
+
+
+def _distances(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(n,) distance from each point of (n, 3) ``p`` to its triangle of (n, 3, 3) ``tri``."""
+    return np.linalg.norm(closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]) - p, axis=1)
 
 
 def path_points(path, spacing: float, limit: int = 20_000) -> np.ndarray:
