@@ -101,6 +101,28 @@ def test_incremental_state_matches_scratch(seed):
         assert state.area == pytest.approx(cov.area(m, state.covered), abs=1e-9)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_state_without_boundary_keeps_the_same_gains_bit_for_bit(seed):
+    inst, seen = random_instance(seed)
+    full, lean = inst.state(), inst.state(boundary=False)
+    for view in np.random.default_rng(seed).permutation(inst.n_views)[:6]:
+        assert np.array_equal(full.union_scores(0.0), lean.union_scores(0.0))
+        assert np.array_equal(full.overlap, lean.overlap) and np.array_equal(full.fresh, lean.fresh)
+        full.add(view)
+        lean.add(view)
+        assert full.area == lean.area and np.array_equal(full.covered, lean.covered)
+    with pytest.raises(ValueError, match="λ must be 0"):
+        lean.union_scores(1.0)
+
+
+def test_face_views_are_the_transpose():
+    inst, seen = random_instance(4)
+    indptr, views = inst.face_views
+    csc = sp.csc_matrix(seen)
+    assert np.array_equal(indptr, csc.indptr) and np.array_equal(views, csc.indices)
+    assert views.dtype == np.uint16 and np.array_equal(inst.face_view_counts, seen.sum(axis=0))
+
+
 def test_union_scores_follow_eq3():
     inst, seen = random_instance(5)
     state = inst.state()

@@ -1,6 +1,7 @@
 """Visibility matrices on disk and the command line, end to end with real rendering."""
 
 import json
+import mmap
 import subprocess
 import sys
 
@@ -37,6 +38,29 @@ def test_npz_round_trip_is_readable_with_numpy_alone(tmp_path):
     back = vv.load(path)
     assert np.array_equal(back.pixels.toarray(), vis.pixels.toarray())
     assert back.cameras.hash == vis.cameras.hash and back.mesh.hash == m.hash
+
+
+def test_large_members_are_memory_mapped_and_version_1_files_load(tmp_path, monkeypatch):
+    m = vm.builtin("two-boxes")
+    vis = vv.compute(m, vc.generate("sphere:6", m, 64, 48))
+    path = tmp_path / "v.npz"
+    vv.save(vis, path)
+    assert np.load(path)["vis_indices"].dtype == np.int32
+    monkeypatch.setattr(vv, "MMAP_BYTES", 1)
+    back = vv.load(path)
+    base = back.pixels.indices
+    while base is not None and not isinstance(base, mmap.mmap):
+        base = getattr(base, "base", None)
+    assert base is not None  # a view of the file, not a copy
+    assert (back.pixels != vis.pixels).nnz == 0
+    with np.load(path) as z:  # version 1: int64 ids, compressed, rows in any order
+        old = {k: z[k] for k in z.files}
+    old["format_version"], old["vis_indices"] = np.int64(1), old["vis_indices"].astype(np.int64)
+    a, b = old["vis_indptr"][:2]
+    old["vis_indices"][a:b], old["vis_pixels"][a:b] = old["vis_indices"][a:b][::-1], old["vis_pixels"][a:b][::-1]
+    np.savez_compressed(tmp_path / "v1.npz", **old)
+    back = vv.load(tmp_path / "v1.npz")
+    assert back.pixels.has_canonical_format and (back.pixels != vis.pixels).nnz == 0
 
 
 def test_thresholds_and_limits(tmp_path):

@@ -138,6 +138,36 @@ def cover_faces(new, face_areas, face_edges, edge_lengths, edge_face_count, stat
     return d_cover
 
 
+@njit(cache=True, nogil=True)
+def cover_area(new, face_areas, state, seen_indptr, seen_rows, gain, overlap):
+    """:func:`cover_faces` for a cover state without a boundary: mark faces ``new`` covered and
+    update each candidate's area gain and overlap, in the same order (the same sums, bit for bit)."""
+    for f in new:
+        state[f] = _COVERED
+        for p in range(seen_indptr[f], seen_indptr[f + 1]):
+            v = seen_rows[p]
+            gain[v] -= face_areas[f]
+            overlap[v] += 1
+
+
+@njit(cache=True)
+def transpose(indptr, indices, n_cols, rows):
+    """The transpose of a CSR pattern: fills ``rows`` (nnz,) with each column's rows, ascending, and
+    returns the (n_cols + 1,) int64 column pointer."""
+    ptr = np.zeros(n_cols + 1, dtype=np.int64)
+    for p in range(len(indices)):
+        ptr[indices[p] + 1] += 1
+    for c in range(n_cols):
+        ptr[c + 1] += ptr[c]
+    fill = ptr[:-1].copy()
+    for r in range(len(indptr) - 1):
+        for p in range(indptr[r], indptr[r + 1]):
+            c = indices[p]
+            rows[fill[c]] = r
+            fill[c] += 1
+    return ptr
+
+
 @njit(cache=True)
 def _is_subset(indptr, indices, a, b):
     """Whether sorted row a is a subset of sorted row b."""

@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ._kernels import cover_faces, edge_view_masks
+from ._kernels import cover_area, cover_faces, edge_view_masks, transpose
 from .mesh import Mesh, frozen
 
 #: Relative tolerances: a boundary length (of the mesh's total edge length) that is 0, and NBV
@@ -26,7 +26,7 @@ SCORE_RTOL = 1e-9
 
 def requirement(instance: Instance, k: int) -> np.ndarray:
     """(F,) views each face needs: k, or all the candidates that see it when fewer do (0 unseen)."""
-    return np.minimum(k, np.diff(instance.seen_csc.indptr))
+    return np.minimum(k, instance.face_view_counts)
 
 
 def on_boundary(covered_count: np.ndarray, face_count: np.ndarray) -> np.ndarray:
@@ -120,7 +120,7 @@ class Instance:
     @cached_property
     def coverable(self) -> np.ndarray:
         """(F,) bool: faces seen by at least one candidate (the set U)."""
-        return np.asarray(self.seen.sum(axis=0)).ravel() > 0
+        return frozen(np.bincount(self.seen.indices, minlength=self.seen.shape[1]) > 0)
 
     @cached_property
     def length_tolerance(self) -> float:
@@ -151,9 +151,17 @@ class Instance:
 
     @cached_property
     def face_views(self) -> tuple[np.ndarray, np.ndarray]:
-        """CSR (F + 1,), (nnz,) :attr:`view_index_dtype`: the candidates that see each face, ascending."""
-        m = self.seen_csc
-        return frozen(m.indptr.astype(np.int64)), frozen(m.indices.astype(self.view_index_dtype))
+        """CSR (F + 1,), (nnz,) :attr:`view_index_dtype`: the candidates that see each face, ascending
+        (written straight in the small index type: no (F, V) matrix of int32 is built on the way)."""
+        m = self.seen
+        views = np.empty(m.nnz, dtype=self.view_index_dtype)
+        indptr = transpose(m.indptr, m.indices, m.shape[1], views)
+        return frozen(indptr), frozen(views)
+
+    @cached_property
+    def face_view_counts(self) -> np.ndarray:
+        """(F,) int64 candidates that see each face."""
+        return frozen(np.diff(self.face_views[0]))
 
     @cached_property
     def view_edges(self) -> sp.csc_matrix:
@@ -227,9 +235,10 @@ class Instance:
             "gain": self.view_areas,
         }
 
-    def state(self) -> CoverState:
-        """A fresh, empty cover state."""
-        return CoverState(self)
+    def state(self, boundary: bool = True) -> CoverState:
+        """A fresh, empty cover state; ``boundary=False`` keeps area gains only (λ = 0 scores),
+        so none of the per-edge structures is built: a fraction of the memory and set-up."""
+        return CoverState(self, boundary)
 
 
 @dataclass(frozen=True, eq=False)
@@ -258,7 +267,7 @@ class CoverState:
     that see those edges, so a step costs in proportion to what changed, not to V x F.
     """
 
-    def __init__(self, instance: Instance):
+    def __init__(self, instance: Instance, boundary: bool = True):
         self.instance = instance
         mesh = instance.mesh
         self.covered = np.zeros(mesh.n_faces, dtype=bool)
@@ -267,16 +276,22 @@ class CoverState:
         self.n_covered = 0
         self.chosen: list[int] = []
         self.overlap = np.zeros(instance.n_views, dtype=np.int64)
-        start = instance.initial
-        self.gain = start["gain"].copy()
-        self.delta_length = start["delta_length"].copy()
-        self._edge_mark = np.zeros(len(mesh.edges), dtype=np.int8)
+        self.boundary = boundary
+        if boundary:
+            start = instance.initial
+            self.gain = start["gain"].copy()
+            self.delta_length = start["delta_length"].copy()
+            self._edge_mark = np.zeros(len(mesh.edges), dtype=np.int8)
+        else:
+            self.gain = instance.view_areas.copy()
+            self.delta_length = np.zeros(instance.n_views)
+            self._edge_mark = None
 
     def copy(self) -> CoverState:
         """An independent copy."""
         out = object.__new__(CoverState)
         out.instance, out.area, out.length, out.chosen = self.instance, self.area, self.length, list(self.chosen)
-        out.n_covered = self.n_covered
+        out.n_covered, out.boundary = self.n_covered, self.boundary
         for name in self._ARRAYS:
             setattr(out, name, getattr(self, name).copy())
         out._edge_mark = self._edge_mark  # all-zero scratch between calls
@@ -325,6 +340,10 @@ class CoverState:
     def union_scores(self, lam: float) -> np.ndarray:
         """(V,) f_λ(X ∪ F_v) for every candidate; a union boundary shorter than
         :attr:`Instance.length_tolerance` (rounding residue of the incremental sums) is 0."""
+        if lam == 0:
+            return self.area + self.gain
+        if not self.boundary:
+            raise ValueError("this cover state keeps no boundary (Instance.state(boundary=False)): λ must be 0")
         lengths = self.length + self.delta_length
         return score(self.area + self.gain, np.where(lengths < self.instance.length_tolerance, 0.0, lengths), lam)
 
@@ -340,6 +359,10 @@ class CoverState:
         self.n_covered += len(new)
         self.area += float(mesh.face_areas[new].sum())
         fv_indptr, fv_views = inst.face_views
+        if not self.boundary:
+            cover_area(new, mesh.face_areas, self.covered.view(np.uint8), fv_indptr, fv_views, self.gain, self.overlap)
+            self.gain[self.fresh == 0] = 0.0
+            return new
         ef_indptr, ef_faces = inst.edge_faces
         rows, masks, split = inst.edge_candidates
         self.length += cover_faces(new, mesh.face_areas, mesh.face_edges, mesh.edge_lengths, mesh.edge_face_count,

@@ -23,7 +23,9 @@ from .errors import InvalidInputError
 from .mesh import Mesh, from_arrays, frozen
 from .rules import Settings
 
-FORMAT_VERSION = 1
+#: 2: face ids as int32 (int64 past 2**31 faces), members stored uncompressed so that large arrays
+#: are memory-mapped on load; version 1 files (int64 ids, compressed) still load.
+FORMAT_VERSION = 2
 #: How far in front of a centroid, in pixel footprints, a rendered face's plane may pass and still
 #: count as the same surface (docs/planning.md).
 SURFACE_SLACK_PX = 0.5
@@ -54,10 +56,13 @@ class Visibility:
         return self.pixels.shape[0]
 
     def seen(self) -> sp.csr_matrix:
-        """(V, F) boolean CSR: the face sets observed by each view."""
-        m = self.pixels.copy()
-        m.data = np.ones_like(m.data, dtype=bool)
-        return m
+        """(V, F) boolean CSR: the face sets observed by each view (sharing the face ids of
+        :attr:`pixels`, which :func:`compute` and :func:`load` keep sorted and unique)."""
+        m = self.pixels
+        if not m.has_canonical_format:
+            m = m.copy()
+            m.sum_duplicates()
+        return sp.csr_matrix((np.ones(m.nnz, dtype=bool), m.indices, m.indptr), shape=m.shape, copy=False)
 
     def faces_per_view(self) -> np.ndarray:
         """(V,) number of faces each view sees."""
@@ -96,25 +101,59 @@ def compute(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
     """
     n = len(cameras)
     jobs = resolve_jobs(jobs, n)
-    if executor is not None:
-        rows = _render_sharded(mesh, cameras, settings, executor, progress)
-    elif jobs == 1:
-        rows = _render_rows(mesh, cameras, settings, 0, n, progress)
-    else:
-        rows = _render_parallel(mesh, cameras, settings, jobs, progress)
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    indptr[1:] = np.cumsum([len(f) for f, _ in rows])
-    pixels = sp.csr_matrix(
-        (np.concatenate([c for _, c in rows]), np.concatenate([f for f, _ in rows]), indptr),
-        shape=(n, mesh.n_faces),
-    )
+    with tempfile.TemporaryDirectory(prefix="viewplan-rows-") as tmp:
+        rows = RowFiles(Path(tmp), n, progress)
+        if executor is not None:
+            _render_sharded(mesh, cameras, settings, executor, rows)
+        elif jobs == 1:
+            _render_rows(mesh, cameras, settings, 0, n, rows.put)
+        else:
+            _render_parallel(mesh, cameras, settings, jobs, rows)
+        pixels = rows.matrix(mesh.n_faces)
     return Visibility(mesh, cameras, pixels, settings)
 
 
-def _render_rows(mesh, cameras, settings, start, stop, progress=None) -> list[tuple[np.ndarray, np.ndarray]]:
+class RowFiles:
+    """Rows of the matrix as they are rendered, in any order, kept in files until :meth:`matrix`
+    assembles them in camera order: the pairs are in memory once, in their final arrays."""
+
+    def __init__(self, folder: Path, n_views: int, progress: Callable[[int, int], None] | None = None):
+        self.folder, self.n_views, self.progress = folder, n_views, progress
+        self.sizes = np.full(n_views, -1, dtype=np.int64)
+
+    def put(self, first: int, rows: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        """Rows of views ``first, first + 1, ...``: (faces, pixel counts) each."""
+        with open(self.folder / f"{first}.bin", "wb") as f:
+            for faces, _ in rows:
+                faces.tofile(f)
+            for _, counts in rows:
+                counts.tofile(f)
+        self.sizes[first:first + len(rows)] = [len(faces) for faces, _ in rows]
+        if self.progress is not None:
+            self.progress(int((self.sizes >= 0).sum()), self.n_views)
+
+    def matrix(self, n_faces: int) -> sp.csr_matrix:
+        """(V, F) CSR int32 of every row put."""
+        indptr = np.zeros(self.n_views + 1, dtype=np.int64)
+        np.cumsum(self.sizes, out=indptr[1:])
+        indices = np.empty(indptr[-1], dtype=_face_dtype(n_faces))
+        data = np.empty(indptr[-1], dtype=np.int32)
+        firsts = sorted(int(p.stem) for p in self.folder.glob("*.bin"))
+        for first, stop in zip(firsts, [*firsts[1:], self.n_views], strict=True):
+            a, b = indptr[first], indptr[stop]
+            with open(self.folder / f"{first}.bin", "rb") as f:
+                f.readinto(memoryview(indices[a:b]).cast("B"))
+                f.readinto(memoryview(data[a:b]).cast("B"))
+        return sp.csr_matrix((data, indices, indptr), shape=(self.n_views, n_faces), copy=False)
+
+
+def _render_rows(mesh, cameras, settings, start, stop, sink=None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Rows (faces, pixel counts) of cameras ``start:stop``; each is passed to ``sink(i, [row])`` as
+    it is made instead, when given."""
     from .render import IdRenderer, pixel_counts
 
     rows = []
+    face_type = _face_dtype(mesh.n_faces)
     with IdRenderer(mesh, cameras.width, cameras.height) as renderer:
         for i in range(start, stop):
             raw = renderer.raw_ids(cameras, i)
@@ -125,9 +164,11 @@ def _render_rows(mesh, cameras, settings, start, stop, progress=None) -> list[tu
                 seen[surface_visible(mesh, cameras, i, raw)] = True
             faces = np.flatnonzero(seen)
             faces = faces[_within_limits(mesh, cameras, i, faces, settings)]
-            rows.append((faces, counts[faces].astype(np.int32)))
-            if progress is not None:
-                progress(i - start + 1, stop - start)
+            row = (faces.astype(face_type), counts[faces].astype(np.int32))
+            if sink is None:
+                rows.append(row)
+            else:
+                sink(i, [row])
     return rows
 
 
@@ -137,25 +178,14 @@ def render_chunk(mesh, cameras, settings, start: int, stop: int) -> list[tuple[n
     return _render_rows(mesh, cameras, settings, start, stop)
 
 
-def _render_sharded(mesh, cameras, settings, executor, progress):
+def _render_sharded(mesh, cameras, settings, executor, rows: RowFiles):
     bounds = _chunks(len(cameras), max(8, -(-len(cameras) // 16)))
-    finished = executor.map(render_chunk, [(mesh, cameras, settings, a, b) for a, b in bounds])
-    return _in_camera_order(len(bounds), finished, len(cameras), progress)
+    for k, chunk in executor.map(render_chunk, [(mesh, cameras, settings, a, b) for a, b in bounds]):
+        rows.put(bounds[k][0], chunk)
 
 
 def _chunks(n: int, size: int) -> list[tuple[int, int]]:
     return [(a, min(a + size, n)) for a in range(0, n, size)]
-
-
-def _in_camera_order(n_chunks: int, finished, n_views: int, progress):
-    """Rows of chunks that finish in any order, as ``(chunk index, rows)``, back in camera order."""
-    parts, done = {}, 0
-    for k, rows in finished:
-        parts[k] = rows
-        done += len(rows)
-        if progress is not None:
-            progress(done, n_views)
-    return [row for k in range(n_chunks) for row in parts[k]]
 
 
 _WORKER: dict = {}
@@ -186,18 +216,20 @@ def start_method() -> str:
     return "spawn"
 
 
-def _render_parallel(mesh, cameras, settings, jobs, progress):
+def _render_parallel(mesh, cameras, settings, jobs, rows: RowFiles):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     n = len(cameras)
-    bounds = _chunks(n, max(8, -(-n // (4 * jobs))))  # a few chunks per process, so the last ones balance
+    # a few chunks per process, so the last ones balance, of at most 32 views, so a process holds
+    # little before it hands its rows on
+    bounds = _chunks(n, min(32, max(8, -(-n // (4 * jobs)))))
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context(start_method()), initializer=_worker_init,
                              initargs=(mesh, cameras, settings)) as pool:
-        futures = {pool.submit(_worker_chunk, a, b): k for k, (a, b) in enumerate(bounds)}
+        futures = {pool.submit(_worker_chunk, a, b): a for a, b in bounds}
         try:
-            return _in_camera_order(len(bounds), ((futures[f], f.result()) for f in as_completed(futures)), n,
-                                    progress)
+            for f in as_completed(futures):
+                rows.put(futures[f], f.result())
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
@@ -282,7 +314,7 @@ def save(vis: Visibility, path) -> None:
         mesh_hash=np.str_(m.hash), camera_hash=np.str_(c.hash),
         cam_position=c.position, cam_forward=c.forward, cam_up=c.up, yfov=c.yfov,
         width=np.int64(c.width), height=np.int64(c.height), znear=c.znear, zfar=c.zfar,
-        vis_indptr=vis.pixels.indptr.astype(np.int64), vis_indices=vis.pixels.indices.astype(np.int64),
+        vis_indptr=vis.pixels.indptr.astype(np.int64), vis_indices=vis.pixels.indices.astype(_face_dtype(m.n_faces)),
         vis_pixels=vis.pixels.data.astype(np.int32),
         min_pixels=np.int64(s.min_pixels),
         max_range=np.float64(np.nan if s.max_range is None else s.max_range),
@@ -293,11 +325,46 @@ def save(vis: Visibility, path) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
+            np.savez(f, **arrays)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _face_dtype(n_faces: int) -> type:
+    return np.int32 if n_faces < np.iinfo(np.int32).max else np.int64
+
+
+#: Members of at least this many bytes, stored uncompressed, are memory-mapped rather than read.
+MMAP_BYTES = 1 << 24
+
+
+def _read_npz(path) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz``; large uncompressed members are copy-on-write memory maps, so that
+    what a planner never reads (the pixel counts) never comes into memory."""
+    import zipfile
+
+    out = {}
+    with np.load(path, allow_pickle=False) as z, open(path, "rb") as raw:
+        for info in z.zip.infolist():
+            key = info.filename.removesuffix(".npy")
+            if info.compress_type != zipfile.ZIP_STORED or info.file_size < MMAP_BYTES:
+                out[key] = z[key]
+                continue
+            raw.seek(info.header_offset + 26)
+            name_len, extra_len = np.frombuffer(raw.read(4), dtype="<u2")
+            raw.seek(info.header_offset + 30 + int(name_len) + int(extra_len))
+            fmt = np.lib.format
+            header = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}.get(fmt.read_magic(raw))
+            if header is None:
+                raise ValueError(f"{key} has an unknown .npy version")
+            shape, fortran, dtype = header(raw)
+            if dtype.hasobject:
+                raise ValueError(f"{key} holds objects")
+            out[key] = np.memmap(raw, dtype=dtype, mode="c", offset=raw.tell(), shape=shape,
+                                 order="F" if fortran else "C")
+    return out
 
 
 def load(path) -> Visibility:
@@ -309,8 +376,7 @@ def load(path) -> Visibility:
         Unreadable file, missing keys, or inconsistent shapes.
     """
     try:
-        with np.load(path, allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
+        d = _read_npz(path)
     except Exception as exc:
         raise InvalidInputError(f"cannot read visibility file {path}: {exc}", "visibility") from None
     required = ("vertices", "faces", "cam_position", "cam_forward", "cam_up", "yfov", "width", "height",
@@ -332,8 +398,11 @@ def load(path) -> Visibility:
             d["vis_pixels"]) or np.any(np.diff(indptr) < 0) or (len(indices) and (
             indices.min() < 0 or indices.max() >= f)):
         raise InvalidInputError(f"{path}: the CSR matrix does not match {v} views x {f} faces", "visibility")
-    pixels = sp.csr_matrix((d["vis_pixels"].astype(np.int32), indices, indptr), shape=(v, f))
-    pixels.sum_duplicates()
+    pixels = sp.csr_matrix((d["vis_pixels"].astype(np.int32, copy=False), indices.astype(_face_dtype(f), copy=False),
+                            indptr), shape=(v, f), copy=False)
+    if not pixels.has_canonical_format:  # another tool's file: rows unsorted or with repeats
+        pixels = pixels.copy()
+        pixels.sum_duplicates()
     def optional(key):
         return None if np.isnan(d.get(key, np.nan)) else float(d[key])
 

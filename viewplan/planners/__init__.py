@@ -27,13 +27,14 @@ def heuristic(instance: Instance, method: str, rcc: float) -> Plan:
     name, _, arg = str(method).partition(":")
     start = time.perf_counter()
     if name == "greedy":
-        state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0)
+        state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0, state=instance.state(boundary=False))
     elif name == "alternating":
         state, lambdas, trace = greedy.run(instance, rcc, greedy.alternating)
     elif name == "lambda-greedy":
         state, lambdas, trace = greedy.run(instance, rcc, lambda k: float(arg))
     elif name == "textbook-greedy":
-        state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0, overlap_rule=False)
+        state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0, overlap_rule=False,
+                                           state=instance.state(boundary=False))
         lambdas = None
     elif name == "multistart-greedy":
         # NBV(0) from every single-view start, as the agents' rollouts do: separates what the

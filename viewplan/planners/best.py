@@ -159,7 +159,7 @@ def _exact(instance: Instance, rcc: float, best: _Best, deadline: float, warm_st
 
 
 def _pair_steps(instance: Instance) -> float:
-    seen_by = np.diff(instance.seen_csc.indptr).astype(np.float64)
+    seen_by = instance.face_view_counts.astype(np.float64)
     return float((seen_by**2).sum())
 
 

@@ -65,7 +65,7 @@ def multistart(instance: Instance, rcc: float, starts, deadline: float | None = 
     for view in starts:
         if deadline is not None and time.perf_counter() > deadline:
             break
-        state = instance.state()
+        state = instance.state(boundary=False)
         state.add(int(view))
         out = run(instance, rcc, lambda k: 0.0, state=state)
         if best is None or len(out[0].chosen) < len(best[0].chosen):

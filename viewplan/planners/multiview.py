@@ -40,7 +40,7 @@ def greedy_k(instance: Instance, rcc: float, k: int, deadline: float | None = No
 
 def short_faces(instance: Instance, k: int) -> int:
     """Coverable faces seen by fewer than k candidates."""
-    n = np.diff(instance.seen_csc.indptr)
+    n = instance.face_view_counts
     return int(((n > 0) & (n < k)).sum())
 
 
