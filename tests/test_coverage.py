@@ -269,7 +269,7 @@ def test_more_candidates_than_uint16_holds():
     d = rng.normal(size=(n_views, 3))
     seen = (m.face_centers @ (d / np.linalg.norm(d, axis=1, keepdims=True)).T).T > rng.uniform(0.3, 0.8, (n_views, 1))
     inst = cov.Instance(m, sp.csr_matrix(seen))
-    assert inst.view_index_dtype == np.int32 and inst.edge_candidates[0].dtype == np.int32
+    assert inst.view_index_dtype == np.int32 and inst.edge_candidates[1].dtype == np.int32
     state = inst.state()
     probe = np.r_[0:20, n_views - 40:n_views]  # wrapped indices would land on the first views
     for view in (n_views - 1, 3, n_views - 7):

@@ -163,7 +163,7 @@ LAYERS = [
     ("viewplan.errors", "viewplan.checks", "viewplan._kernels", "viewplan._surface"),
     ("viewplan.mesh", "viewplan.registry", "viewplan.rules", "viewplan.tour", "viewplan.waypoints", "viewplan.optics",
      "viewplan.clearance"),
-    ("viewplan.cameras", "viewplan.scene"),
+    ("viewplan.cameras", "viewplan.scene", "viewplan.shapes"),
     ("viewplan.spec", "viewplan.coverage", "viewplan.render"),
     ("viewplan.visibility", "viewplan.planners", "viewplan.rl"),
     ("viewplan.methods", "viewplan.report.pictures"),

@@ -6,7 +6,7 @@ import pytest
 
 from viewplan import methods, planners
 from viewplan.errors import InvalidInputError
-from viewplan.planners import coverage_of, greedy
+from viewplan.planners import bounds, coverage_of, greedy
 
 from .helpers import brute_force, instance_from_quads, random_instance
 
@@ -98,6 +98,39 @@ def test_pruning_never_drops_below_rcc_and_removes_redundancy():
             assert planners.meets(coverage_of(inst, q.views), rcc)
             for v in q.views:  # nothing left is removable
                 assert not planners.meets(coverage_of(inst, [w for w in q.views if w != v]), rcc)
+
+
+def literal_prune(inst, views, rcc, k):
+    kept = list(views)
+    for view in reversed(views):
+        trial = [v for v in kept if v != view]
+        if trial and planners.meets(coverage_of(inst, trial, k), rcc):
+            kept = trial
+    return kept
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_pruning_drops_what_the_literal_rule_drops(k):
+    for seed in range(6):
+        inst = random_instance(seed, views=14)
+        order = list(np.random.default_rng(seed).permutation(inst.n_views))
+        for rcc in (1.0, 0.9, 0.6):
+            assert planners.prune(inst, order, rcc, k) == literal_prune(inst, order, rcc, k)
+
+
+def test_the_counting_bound_on_known_answers_and_under_every_optimum():
+    # quads 0-5; views 0 and 1 alone see quads 0 and 5, the rest (1-4) take two of the views 2-4
+    inst = instance_from_quads(6, [[0, 1], [5], [1, 2], [3, 4], [2, 3]])
+    assert bounds.counting(inst, 1.0) == 4 == brute_force(inst, 1.0)
+    even = instance_from_quads(10, [range(0, 4), range(3, 7), range(6, 10), range(0, 2)])
+    assert bounds.counting(even, 0.8) == 2  # 8 of 10 quads: two views of 4 are needed, not one
+    assert bounds.counting(even, 0.3) == 1
+    for seed in range(8):
+        inst = random_instance(seed, views=9)
+        for rcc in (1.0, 0.95, 0.7):
+            assert 1 <= bounds.counting(inst, rcc) <= brute_force(inst, rcc)
+        best = methods.plan(inst, "best", 1.0, time_limit=5)
+        assert best.lower_bound >= bounds.counting(inst, 1.0)
 
 
 @pytest.mark.parametrize("rcc", [0.0, 1.5, -1, float("nan"), "x"])

@@ -22,23 +22,72 @@ _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.int64)
 
 
 @njit(cache=True)
-def edge_view_masks(face_edges, ef_indptr, ef_faces, seen_indptr, seen_rows, ve_indptr, ve_rows):
-    """(nnz(ve),) uint8: for each (candidate, edge) pair, bit i set when the candidate sees the
-    edge's i-th face (edges with more than :data:`MASK_FACES` faces are left 0 and counted by
-    walking the view lists instead)."""
-    masks = np.zeros(len(ve_rows), dtype=np.uint8)
-    for f in range(len(seen_indptr) - 1):
-        for j in range(3):
-            e = face_edges[f, j]
-            if e < 0 or ef_indptr[e + 1] - ef_indptr[e] > MASK_FACES:
-                continue
-            slot = 0
-            while ef_faces[ef_indptr[e] + slot] != f:
-                slot += 1
-            for p in range(seen_indptr[f], seen_indptr[f + 1]):
-                pos = ve_indptr[e] + np.searchsorted(ve_rows[ve_indptr[e]:ve_indptr[e + 1]], seen_rows[p])
-                masks[pos] |= np.uint8(1 << slot)
-    return masks
+def _next_view(lo, n, ef_faces, fv_indptr, fv_views, ptr):
+    """The smallest view not yet passed over in the view lists of an edge's ``n`` faces (-1 when
+    all are done), with the bit mask of the faces (first :data:`MASK_FACES`) that it sees and their
+    count; the lists' pointers ``ptr`` move past it."""
+    v = -1
+    for i in range(n):
+        f = ef_faces[lo + i]
+        if ptr[i] < fv_indptr[f + 1] and (v < 0 or fv_views[ptr[i]] < v):
+            v = fv_views[ptr[i]]
+    mask, count = 0, 0
+    if v >= 0:
+        for i in range(n):
+            f = ef_faces[lo + i]
+            if ptr[i] < fv_indptr[f + 1] and fv_views[ptr[i]] == v:
+                ptr[i] += 1
+                count += 1
+                if i < MASK_FACES:
+                    mask |= 1 << i
+    return v, mask, count
+
+
+@njit(cache=True)
+def edge_candidate_counts(ef_indptr, ef_faces, fv_indptr, fv_views):
+    """(E,) candidates that see some but not all faces of each edge, and (E,) those that see all
+    of them (edges with more than :data:`MASK_FACES` faces count every candidate as the first kind)."""
+    n_edges = len(ef_indptr) - 1
+    partial, full = np.zeros(n_edges, dtype=np.int64), np.zeros(n_edges, dtype=np.int64)
+    ptr = np.empty(max(1, np.max(np.diff(ef_indptr))), dtype=np.int64)
+    for e in range(n_edges):
+        lo, n = ef_indptr[e], ef_indptr[e + 1] - ef_indptr[e]
+        for i in range(n):
+            ptr[i] = fv_indptr[ef_faces[lo + i]]
+        while True:
+            v, mask, count = _next_view(lo, n, ef_faces, fv_indptr, fv_views, ptr)
+            if v < 0:
+                break
+            if n <= MASK_FACES and count == n:
+                full[e] += 1
+            else:
+                partial[e] += 1
+    return partial, full
+
+
+@njit(cache=True)
+def edge_candidate_lists(ef_indptr, ef_faces, fv_indptr, fv_views, edge_lengths, indptr, split,
+                         rows, masks, delta_length):
+    """Fill ``rows`` and ``masks`` (laid out by ``indptr`` and ``split`` from
+    :func:`edge_candidate_counts`) and add each candidate's boundary length on its own to
+    ``delta_length``, edge by edge (the order of a sum over the (V, E) matrix's columns)."""
+    ptr = np.empty(max(1, np.max(np.diff(ef_indptr))), dtype=np.int64)
+    for e in range(len(ef_indptr) - 1):
+        lo, n = ef_indptr[e], ef_indptr[e + 1] - ef_indptr[e]
+        for i in range(n):
+            ptr[i] = fv_indptr[ef_faces[lo + i]]
+        a, b = indptr[e], split[e]
+        while True:
+            v, mask, count = _next_view(lo, n, ef_faces, fv_indptr, fv_views, ptr)
+            if v < 0:
+                break
+            if n <= MASK_FACES and count == n:
+                rows[b], masks[b] = v, mask
+                b += 1
+            else:
+                rows[a], masks[a] = v, mask
+                a += 1
+            delta_length[v] += edge_lengths[e] * _boundary(count, n)
 
 
 #: Face states in the kernel's view of the covered mask (a bool array seen as uint8).
@@ -148,6 +197,19 @@ def cover_area(new, face_areas, state, seen_indptr, seen_rows, gain, overlap):
             v = seen_rows[p]
             gain[v] -= face_areas[f]
             overlap[v] += 1
+
+
+@njit(cache=True)
+def row_sums(indptr, indices, weights):
+    """(R,) float64 sum of ``weights`` over each row's columns, in row order (a sparse product's
+    order, without the float copy of the matrix that it makes)."""
+    out = np.zeros(len(indptr) - 1)
+    for r in range(len(indptr) - 1):
+        total = 0.0
+        for p in range(indptr[r], indptr[r + 1]):
+            total += weights[indices[p]]
+        out[r] = total
+    return out
 
 
 @njit(cache=True)

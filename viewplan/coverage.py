@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ._kernels import cover_area, cover_faces, edge_view_masks, transpose
+from ._kernels import cover_area, cover_faces, edge_candidate_counts, edge_candidate_lists, row_sums, transpose
 from .mesh import Mesh, frozen
 
 #: Relative tolerances: a boundary length (of the mesh's total edge length) that is 0, and NBV
@@ -164,26 +164,13 @@ class Instance:
         return frozen(np.diff(self.face_views[0]))
 
     @cached_property
-    def view_edges(self) -> sp.csc_matrix:
-        """(V, E) CSC int32: faces of each view on each edge (the uncovered counts at the start)."""
-        mesh = self.mesh
-        good = np.flatnonzero(~mesh.degenerate)
-        incidence = sp.csr_matrix(
-            (np.ones(3 * len(good), dtype=np.int32), (np.repeat(good, 3), mesh.face_edges[good].ravel())),
-            shape=(mesh.n_faces, len(mesh.edges)),
-        )
-        k = (self.seen.astype(np.int32) @ incidence).tocsc()
-        k.sort_indices()
-        return k
-
-    @cached_property
     def edge_faces(self) -> tuple[np.ndarray, np.ndarray]:
         """CSR (E + 1,), (nnz,) int64: the non-degenerate faces of each edge, ascending."""
         mesh = self.mesh
         good = np.flatnonzero(~mesh.degenerate)
         edges = mesh.face_edges[good].ravel()
         faces = np.repeat(good, 3)
-        order = np.lexsort((faces, edges))
+        order = np.argsort(edges, kind="stable")  # faces ascending within each edge
         indptr = np.zeros(len(mesh.edges) + 1, dtype=np.int64)
         np.cumsum(np.bincount(edges, minlength=len(mesh.edges)), out=indptr[1:])
         return frozen(indptr), frozen(faces[order].astype(np.int64))
@@ -196,44 +183,41 @@ class Instance:
     @cached_property
     def view_areas(self) -> np.ndarray:
         """(V,) float64 area each candidate sees."""
-        return frozen(np.asarray(self.seen @ self.mesh.face_areas).ravel())
+        return frozen(row_sums(self.seen.indptr, self.seen.indices, self.mesh.face_areas))
 
     @cached_property
-    def edge_candidates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The cover kernel's view of :attr:`view_edges`: per edge, the candidates that see only
-        some of its faces (ascending), then those that see all of them (ascending), with their
-        masks; ``split`` (E,) is where the second group starts. Edges with more faces than a mask
-        holds keep one ascending group (``split`` at its end).
+    def edge_candidates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The cover kernel's view of the (V, E) incidence of candidates and edges: per edge, the
+        candidates that see only some of its faces (ascending), then those that see all of them
+        (ascending), with their masks; ``split`` (E,) is where the second group starts. Edges with
+        more faces than a mask holds keep one ascending group (``split`` at its end).
 
-        A mask has bit i set when the candidate sees the edge's i-th face (:attr:`edge_faces`).
+        A mask has bit i set when the candidate sees the edge's i-th face (:attr:`edge_faces`). Built
+        by merging the faces' view lists (:attr:`face_views`), in the final arrays only.
 
-        Returns (nnz,) candidates (:attr:`view_index_dtype`), (nnz,) uint8 masks, (E,) int64 split
-        positions."""
-        from ._kernels import MASK_FACES
+        Returns (E + 1,) int64 pointers, (nnz,) candidates (:attr:`view_index_dtype`), (nnz,) uint8
+        masks, (E,) int64 split positions."""
+        return self._edges[0]
 
+    @cached_property
+    def _edges(self):
         ef_indptr, ef_faces = self.edge_faces
-        m, k = self.seen_csc, self.view_edges
-        masks = edge_view_masks(self.mesh.face_edges, ef_indptr, ef_faces, m.indptr.astype(np.int64),
-                                m.indices.astype(np.int64), k.indptr.astype(np.int64), k.indices.astype(np.int64))
-        n = self.mesh.edge_face_count
-        cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
-        narrow = n[cols] <= MASK_FACES
-        full = narrow & (masks.astype(np.int64) == (1 << np.minimum(n[cols], MASK_FACES)) - 1)
-        order = np.lexsort((k.indices, full, cols))
-        split = k.indptr[:-1].astype(np.int64) + np.bincount(cols[~full], minlength=k.shape[1])
-        return frozen(k.indices[order].astype(self.view_index_dtype)), frozen(masks[order]), frozen(split)
+        fv_indptr, fv_views = self.face_views
+        partial, full = edge_candidate_counts(ef_indptr, ef_faces, fv_indptr, fv_views)
+        indptr = np.zeros(len(partial) + 1, dtype=np.int64)
+        np.cumsum(partial + full, out=indptr[1:])
+        split = indptr[:-1] + partial
+        rows = np.empty(indptr[-1], dtype=self.view_index_dtype)
+        masks = np.empty(indptr[-1], dtype=np.uint8)
+        delta_length = np.zeros(self.n_views)
+        edge_candidate_lists(ef_indptr, ef_faces, fv_indptr, fv_views, self.mesh.edge_lengths, indptr, split,
+                             rows, masks, delta_length)
+        return (frozen(indptr), frozen(rows), frozen(masks), frozen(split)), frozen(delta_length)
 
     @cached_property
     def initial(self) -> dict:
         """Per-candidate arrays of the empty cover state, computed once and copied per reset."""
-        mesh, k = self.mesh, self.view_edges
-        cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
-        counts = k.data.astype(np.int32)
-        contrib = mesh.edge_lengths[cols] * on_boundary(counts, mesh.edge_face_count[cols])
-        return {
-            "delta_length": np.bincount(k.indices, contrib, minlength=self.n_views),
-            "gain": self.view_areas,
-        }
+        return {"delta_length": self._edges[1], "gain": self.view_areas}
 
     def state(self, boundary: bool = True) -> CoverState:
         """A fresh, empty cover state; ``boundary=False`` keeps area gains only (λ = 0 scores),
@@ -364,10 +348,10 @@ class CoverState:
             self.gain[self.fresh == 0] = 0.0
             return new
         ef_indptr, ef_faces = inst.edge_faces
-        rows, masks, split = inst.edge_candidates
+        ve_indptr, rows, masks, split = inst.edge_candidates
         self.length += cover_faces(new, mesh.face_areas, mesh.face_edges, mesh.edge_lengths, mesh.edge_face_count,
                                    self.covered.view(np.uint8), ef_indptr, ef_faces,
-                                   fv_indptr, fv_views, inst.view_edges.indptr, rows, masks, split,
+                                   fv_indptr, fv_views, ve_indptr, rows, masks, split,
                                    self.gain, self.overlap, self.delta_length, self._edge_mark)
         self.gain[self.fresh == 0] = 0.0  # no round-off residue on views with nothing new
         return new

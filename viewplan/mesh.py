@@ -111,11 +111,14 @@ class Mesh:
     def _edge_data(self) -> tuple[np.ndarray, np.ndarray]:
         good = np.flatnonzero(~self.degenerate)
         f = self.faces[good]
-        pairs = np.sort(np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1), axis=2)
-        edges, inverse = np.unique(pairs.reshape(-1, 2), axis=0, return_inverse=True)
+        pairs = np.sort(np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1), axis=2).reshape(-1, 2)
+        n = np.int64(max(len(self.vertices), 1))
+        # one int64 key per sorted pair orders them as the pairs would sort, at a 1-D sort's speed
+        keys, inverse = np.unique(pairs[:, 0].astype(np.int64) * n + pairs[:, 1], return_inverse=True)
+        edges = np.stack([keys // n, keys % n], axis=1)
         face_edges = np.full((self.n_faces, 3), -1, dtype=np.int64)
         face_edges[good] = inverse.reshape(-1, 3)
-        return frozen(edges.astype(np.int64)), frozen(face_edges)
+        return frozen(edges), frozen(face_edges)
 
     @property
     def edges(self) -> np.ndarray:

@@ -13,6 +13,7 @@ from . import planners, registry
 from .coverage import Instance
 from .errors import InvalidInputError
 from .planners import exact
+from .planners.bounds import counting
 from .planners.record import Plan
 
 __all__ = ["plan", "run"]
@@ -54,9 +55,11 @@ def run(instance: Instance, m: registry.Method, method: str, rcc: float, time_li
         warm = planners.prune(instance, best.views, rcc)
         result = exact.solve(instance, rcc, time_limit, warm_start=warm, deadline=start + time_limit)
         views = result.views if result.views and len(result.views) <= len(warm) else warm
+        bound = min(len(views), max(result.lower_bound, counting(instance, rcc)))
         out = Plan(method="exact", views=views, coverage=planners.coverage_of(instance, views), rcc=rcc,
-                   n_candidates=instance.n_views, optimal=result.optimal and views == result.views,
-                   lower_bound=result.lower_bound, lp_bound=result.lp_bound, params={"time_limit": time_limit},
+                   n_candidates=instance.n_views,
+                   optimal=(result.optimal and views == result.views) or bound == len(views),
+                   lower_bound=bound, lp_bound=result.lp_bound, params={"time_limit": time_limit},
                    trace=[f"reductions: {result.stats}"])
     elif m.kind == "agent":
         from .rl import planning

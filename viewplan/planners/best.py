@@ -13,10 +13,11 @@ Components, cheapest first, each seeing the deadline:
 
 Beside them, on the second core from the start, a branch and bound over view sets
 (:mod:`.branch`) proves k views too few for k = 1, 2, ... and stops at the first k that reaches
-the RCC (an optimal plan) or at the best plan's size (proven optimal); when it stalls far below
+the RCC (an optimal plan) or at the best plan's size (proven optimal), from the counting bound
+(:func:`.bounds.counting`) up; when it stalls far below
 the best plan and the LP proves more, that core runs the exact solver without a warm start
 instead. The bound is the larger of its k and the exact solver's (its MILP dual bound, or the LP
-bound when it cannot finish), and never less than 1. ``history`` records (seconds, best views,
+bound when it cannot finish), and never less than the counting bound. ``history`` records (seconds, best views,
 bound) at every improvement.
 """
 
@@ -31,6 +32,7 @@ import numpy as np
 from ..coverage import Instance
 from ..errors import ViewplanError
 from . import branch, exact, heuristic
+from .bounds import counting
 from .local import beam, cover_with_fewer, multistart, two_for_one
 from .prune import coverage_of, prune
 from .record import Plan, meets
@@ -54,10 +56,10 @@ FAR_GAP = 3
 
 
 class _Best:
-    def __init__(self, t0: float, progress: Callable[[dict], None] | None):
+    def __init__(self, t0: float, progress: Callable[[dict], None] | None, bound: int = 1):
         self.t0, self.progress = t0, progress
         self.views: list[int] | None = None
-        self.found_by, self.bound = "", 1
+        self.found_by, self.bound = "", bound
         self.history: list[list] = []
         self.lock = threading.Lock()  # the branch and bound reports from its own thread
         self.exact_optimal, self.lp_bound, self.stats = False, None, {}
@@ -169,7 +171,7 @@ def plan_best(instance: Instance, rcc: float, time_limit: float, beam_width: int
     t0 = time.perf_counter()
     deadline = t0 + time_limit
     heuristic_deadline = t0 + HEURISTIC_SHARE * time_limit
-    best = _Best(t0, progress)
+    best = _Best(t0, progress, counting(instance, rcc))
     stop, failed = best.stop, []
     worker = None
     if (instance.n_views <= BRANCH_MAX_VIEWS

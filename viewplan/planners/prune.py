@@ -28,10 +28,22 @@ def coverage_from_counts(instance: Instance, counts: np.ndarray, need: np.ndarra
 
 
 def prune(instance: Instance, views: list[int], rcc: float, k: int = 1) -> list[int]:
-    """Try dropping each view, latest first (late views tend to add least); keep order."""
+    """Try dropping each view, latest first (late views tend to add least); keep order.
+
+    Each trial updates the plan's per-face view counts by the dropped view's row and tests them as
+    :func:`coverage_of` would (the same counts, the same sum), without summing the plan's rows again."""
+    need = requirement(instance, k)
+    m = instance.seen
+    counts = np.bincount(m[list(views)].indices, minlength=m.shape[1]) if views else np.zeros(m.shape[1], np.int64)
     kept = list(views)
     for view in reversed(views):
-        trial = [v for v in kept if v != view]
-        if trial and meets(coverage_of(instance, trial, k), rcc):
-            kept = trial
+        times = kept.count(view)
+        if times == 0 or times == len(kept):
+            continue
+        faces = m.indices[m.indptr[view]:m.indptr[view + 1]]
+        counts[faces] -= times
+        if meets(coverage_from_counts(instance, counts, need), rcc):
+            kept = [v for v in kept if v != view]
+        else:
+            counts[faces] += times
     return kept
