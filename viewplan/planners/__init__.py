@@ -21,20 +21,23 @@ from .record import Plan, meets
 __all__ = ["Plan", "coverage_of", "heuristic", "meets", "prune"]
 
 
-def heuristic(instance: Instance, method: str, rcc: float) -> Plan:
+def heuristic(instance: Instance, method: str, rcc: float, deadline: float | None = None) -> Plan:
     """Run one of the greedy-family planners (``kind == "heuristic"`` in :mod:`viewplan.registry`);
-    ``method`` and ``rcc`` are checked at the edge (:func:`viewplan.methods.plan`, the JobSpec)."""
+    ``method`` and ``rcc`` are checked at the edge (:func:`viewplan.methods.plan`, the JobSpec).
+    Past ``deadline`` (``time.perf_counter()``) a NBV run stops short of the RCC (multistart-greedy
+    takes none)."""
     name, _, arg = str(method).partition(":")
     start = time.perf_counter()
     if name == "greedy":
-        state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0, state=instance.state(boundary=False))
+        state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0, state=instance.state(boundary=False),
+                                           deadline=deadline)
     elif name == "alternating":
-        state, lambdas, trace = greedy.run(instance, rcc, greedy.alternating)
+        state, lambdas, trace = greedy.run(instance, rcc, greedy.alternating, deadline=deadline)
     elif name == "lambda-greedy":
-        state, lambdas, trace = greedy.run(instance, rcc, lambda k: float(arg))
+        state, lambdas, trace = greedy.run(instance, rcc, lambda k: float(arg), deadline=deadline)
     elif name == "textbook-greedy":
         state, lambdas, trace = greedy.run(instance, rcc, lambda k: 0.0, overlap_rule=False,
-                                           state=instance.state(boundary=False))
+                                           state=instance.state(boundary=False), deadline=deadline)
         lambdas = None
     elif name == "multistart-greedy":
         # NBV(0) from every single-view start, as the agents' rollouts do: separates what the

@@ -216,7 +216,7 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
     """The heuristics, local search and the exact solver in turn, each reporting to ``best``
     (below RCC 1 the branch and bound's search, ``worker``, first: :func:`_help`)."""
     for name in ("greedy", "alternating", "textbook-greedy"):
-        p = heuristic(instance, name, rcc)
+        p = heuristic(instance, name, rcc, deadline if name == "greedy" else heuristic_deadline)
         if meets(p.coverage, rcc):
             best.offer(p.views, name)
     steps = [(f"beam-{beam_width}", lambda: beam(instance, rcc, beam_width, heuristic_deadline)),

@@ -20,6 +20,11 @@ import scipy.sparse as sp
 from ..coverage import Instance
 from .reductions import Reduced, reduce, required_weight
 
+#: Non-zeros of the reduced model HiGHS is given per second left: a larger model is not built, as
+#: neither building it nor HiGHS's first LP would end in time (1.15M classes x 500 views, 30M
+#: non-zeros: over 30 s and 7 GB, docs/benchmarks.md).
+MODEL_NNZ_PER_S = 2e5
+
 
 @dataclass
 class ExactResult:
@@ -44,6 +49,10 @@ def solve(instance: Instance, rcc: float, time_limit: float, warm_start: list[in
 
     deadline = deadline if deadline is not None else time.perf_counter() + time_limit
     red = reduce(instance, rcc, deadline=time.perf_counter() + 0.3 * max(0.0, deadline - time.perf_counter()), k=k)
+    left = deadline - time.perf_counter()
+    if red.rows.nnz > MODEL_NNZ_PER_S * left:
+        red.stats["solver"] = f"not run: {red.rows.nnz} non-zeros after the reductions, {max(left, 0):.1f} s left"
+        return ExactResult([], False, 1, 0.0, red.stats)
     need = np.minimum(k, np.diff(red.rows.indptr)).astype(np.float64)  # per face class
     forced = np.ones(red.rows.shape[0], dtype=bool) if red.forced is None else red.forced
     # what the free classes (the y columns) must add to the forced and the covered ones

@@ -36,14 +36,18 @@ def first_best(scores: np.ndarray) -> int:
 
 
 def run(instance: Instance, rcc: float, next_lambda: Callable[[int], float], overlap_rule: bool = True,
-        state: CoverState | None = None) -> tuple[CoverState, list[float], list[str]]:
+        state: CoverState | None = None, deadline: float | None = None) -> tuple[CoverState, list[float], list[str]]:
     """Add NBV(λ_k) views until the RCC is met; λ_k = ``next_lambda(k)`` for step k = 0, 1, ...
+    Past ``deadline`` (``time.perf_counter()``) it stops short of the RCC.
 
     Returns the final state, the λ of every step, and trace notes (fallbacks, stalls).
     """
     state = state or instance.state()
     lambdas, trace = [], []
     while not meets(state.coverage, rcc):
+        if deadline is not None and time.perf_counter() > deadline:
+            trace.append(f"step {len(state.chosen)}: stopped at the time limit")
+            break
         lam = float(next_lambda(len(state.chosen)))
         view, fallback = nbv(state, lam, overlap_rule)
         if view < 0:
