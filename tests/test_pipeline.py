@@ -162,13 +162,14 @@ def test_no_import_cycles():
 LAYERS = [
     ("viewplan.errors", "viewplan.checks", "viewplan._kernels", "viewplan._surface"),
     ("viewplan.mesh", "viewplan.registry", "viewplan.rules", "viewplan.tour", "viewplan.waypoints", "viewplan.optics",
+     "viewplan.solid",
      "viewplan.clearance"),
     ("viewplan.cameras", "viewplan.scene", "viewplan.shapes"),
     ("viewplan.spec", "viewplan.coverage", "viewplan.render"),
     ("viewplan.visibility", "viewplan.planners", "viewplan.rl"),
     ("viewplan.methods", "viewplan.report.pictures"),
     ("viewplan.pipeline",),
-    ("viewplan.batch", "viewplan.report", "viewplan.bench", "viewplan.cli", "viewplan"),
+    ("viewplan.batch", "viewplan.report", "viewplan.bench", "viewplan.bench_scale", "viewplan.cli", "viewplan"),
     ("viewplan_client", "viewplan_server", "viewplan_ray"),
 ]
 

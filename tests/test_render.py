@@ -6,6 +6,7 @@ import trimesh
 
 from viewplan import cameras as vc
 from viewplan import mesh as vm
+from viewplan import shapes, solid
 from viewplan.render import IdRenderer
 
 
@@ -102,3 +103,42 @@ def test_render_ids_image_is_upright():
     ids = IdRenderer(m, 40, 40).render_ids(look((0, 0, 3), (0, 0, 0), 40, 40, 60.0, up=(0, 1, 0)), 0)
     rows = np.flatnonzero((ids >= 0).any(axis=1))
     assert rows.max() < 20
+
+
+def test_orientation_of_closed_open_and_inconsistent_surfaces():
+    base = trimesh.creation.icosphere(subdivisions=2)
+    assert solid.orientation(vm.from_trimesh(base)) == 1
+    assert solid.orientation(vm.from_arrays(base.vertices, base.faces[:, ::-1])) == -1
+    assert solid.orientation(vm.from_arrays(base.vertices, base.faces[1:])) == 0  # a hole
+    mixed = base.faces.copy()
+    mixed[0] = mixed[0, ::-1]
+    assert solid.orientation(vm.from_arrays(base.vertices, mixed)) == 0
+    assert solid.orientation(vm.from_trimesh(quad(0.0))) == 0
+    assert solid.orientation(vm.builtin("two-boxes")) == 1  # three closed boxes, apart
+
+
+def test_winding_number_and_facing_inside_and_outside():
+    m = vm.from_trimesh(trimesh.creation.icosphere(subdivisions=2))
+    w = solid.winding_number(np.array([[0, 0, 0], [0.3, -0.2, 0.1], [0.5, 0.5, 0.9], [3, 0, 0]]), m)
+    assert np.allclose(w, [1, 1, 0, 0], atol=1e-9)
+    inside_box_outside_ball = [0.7, 0.7, 0.7]
+    assert list(solid.facing(m, np.array([[0, 0, 0.2], inside_box_outside_ball, [0, 0, 5.0]]))) == [0, 1, 1]
+    flipped = vm.from_arrays(m.vertices, m.faces[:, ::-1])
+    assert list(solid.facing(flipped, np.array([[0, 0, 0.2], [0, 0, 5.0]]))) == [0, -1]
+
+
+@pytest.mark.parametrize("inverted", [False, True])
+def test_drawing_only_the_faces_that_can_be_nearest_gives_the_same_image(inverted):
+    base = shapes.rough_sphere(20_000, seed=3)
+    m = vm.from_arrays(base.vertices, base.faces[:, ::-1]) if inverted else base
+    cams = vc.generate("sphere:8", m, 160, 120)
+    facing = solid.facing(m, cams.position)
+    assert set(facing) == {-1 if inverted else 1}
+    with IdRenderer(m, 160, 120) as r:
+        for i in range(len(cams)):
+            both = r.raw_ids(cams, i).copy()
+            culled = r.raw_ids(cams, i, int(facing[i]))
+            assert (both != culled).mean() < 1e-3  # ties on the rim at most
+            assert (culled > 0).sum() > 0.2 * culled.size
+    inside = look((0, 0, 0.1), (0, 0, 1), 64, 48)  # from inside, the far side shows: nothing is culled
+    assert solid.facing(m, inside.position)[0] == 0

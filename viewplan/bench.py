@@ -12,6 +12,10 @@ from .coverage import Instance
 
 
 def run(args) -> int:
+    if args.what == "scale":
+        from . import bench_scale
+
+        return bench_scale.run(args)
     return {"visibility": bench_visibility, "nbv": bench_nbv, "rl": bench_rl, "batch": bench_batch,
             "branch": bench_branch}[args.what](args)
 
@@ -23,6 +27,7 @@ def bench_visibility(args) -> int:
     import trimesh
     from trimesh.ray.ray_pyembree import RayMeshIntersector
 
+    from . import solid
     from . import visibility as vv
     from .pipeline import cameras_for
     from .render import IdRenderer, pixel_counts
@@ -35,13 +40,14 @@ def bench_visibility(args) -> int:
     cams = vc.make(cams.position[:n], cams.forward[:n], cams.up[:n], cams.yfov[:n], cams.znear[:n], cams.zfar[:n],
                    cams.width, cams.height)
     settings = spec.settings()
+    facing = solid.facing(mesh, cams.position)
     with IdRenderer(mesh, cams.width, cams.height) as r:
         vv.surface_visible(mesh, cams, 0, r.raw_ids(cams, 0))  # warm-up: shader and kernel compilation
         render_s = surface_s = 0.0
         ours = []
         for i in range(n):
             t0 = time.perf_counter()
-            raw = r.raw_ids(cams, i)
+            raw = r.raw_ids(cams, i, int(facing[i]))
             counts = pixel_counts(raw, mesh.n_faces)
             t1 = time.perf_counter()
             vv.surface_visible(mesh, cams, i, raw)

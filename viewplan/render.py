@@ -5,8 +5,9 @@ One pyrender ``OffscreenRenderer`` provides the context (OSMesa by default, EGL 
 single-sample RGBA8 framebuffer with a 32-bit float depth buffer. The fragment shader
 writes ``gl_PrimitiveID + 1`` as a 24-bit colour, so every face has its own exact ID
 without un-sharing vertices, and nothing is blended: no lighting, no multisampling, no
-dithering, no blending, and no culling (both sides are drawn, so meshes with inverted or
-inconsistent winding still give correct visibility).
+dithering, no blending. Both sides are drawn (meshes with inverted or inconsistent winding
+still give correct visibility), except where the faces turned away cannot be nearest: a closed,
+consistently wound surface seen from outside (:mod:`viewplan.solid`).
 """
 
 from __future__ import annotations
@@ -139,16 +140,19 @@ class IdRenderer:
         """(F,) int64 number of pixels in which each face is the nearest surface."""
         return pixel_counts(self.raw_ids(cameras, i), self.mesh.n_faces)
 
-    def raw_ids(self, cameras: Cameras, i: int) -> np.ndarray:
+    def raw_ids(self, cameras: Cameras, i: int, facing: int = 0) -> np.ndarray:
         """(H, W) uint32 face index + 1 per pixel (0: background); row 0 is the *bottom* (GL order).
 
+        ``facing`` (:func:`viewplan.solid.facing`): +1 draws only the faces turned towards the
+        camera, -1 only those turned away, 0 both; the first two are for cameras from which the
+        others cannot be nearest, and give the same image faster.
         The array is the renderer's own buffer, overwritten by the next call.
         """
-        raw = self._draw(cameras, i)
+        raw = self._draw(cameras, i, facing)
         raw &= 0xFFFFFF
         return raw
 
-    def _draw(self, cameras: Cameras, i: int) -> np.ndarray:
+    def _draw(self, cameras: Cameras, i: int, facing: int = 0) -> np.ndarray:
         GL = self._gl
         if (cameras.width, cameras.height) != (self.width, self.height):
             raise RenderError(f"renderer is {self.width}x{self.height}, cameras are {cameras.width}x{cameras.height}")
@@ -158,8 +162,13 @@ class IdRenderer:
         self._offscreen._platform.make_current()  # another renderer may have taken the thread's context
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._fbo)
         GL.glViewport(0, 0, self.width, self.height)
-        for cap in (GL.GL_CULL_FACE, GL.GL_BLEND, GL.GL_DITHER, GL.GL_MULTISAMPLE):
+        for cap in (GL.GL_BLEND, GL.GL_DITHER, GL.GL_MULTISAMPLE):
             GL.glDisable(cap)
+        if facing:
+            GL.glEnable(GL.GL_CULL_FACE)
+            GL.glCullFace(GL.GL_BACK if facing > 0 else GL.GL_FRONT)  # counter-clockwise faces are front
+        else:
+            GL.glDisable(GL.GL_CULL_FACE)
         GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glDepthFunc(GL.GL_LESS)
         GL.glClearColor(0.0, 0.0, 0.0, 0.0)

@@ -7,10 +7,12 @@ import numpy as np
 from .mesh import Mesh, from_arrays
 
 
-def rough_sphere(n_faces: int, seed: int = 0, name: str | None = None) -> Mesh:
+def rough_sphere(n_faces: int, seed: int = 0, noise: float = 0.0, name: str | None = None) -> Mesh:
     """A closed, scan-like surface of about ``n_faces`` triangles: a cube sphere (12 k² faces,
     k = round(sqrt(n_faces / 12))) pushed out and in by a few broad bumps, which hide parts of it
-    from most directions, and a fine roughness of a few faces' width.
+    from most directions, and a fine roughness of a few faces' width; ``noise`` moves every vertex
+    along its radius by that fraction of the radius times a standard normal sample, like a noisy
+    scan (0.03 folds the surface over itself at a million faces).
 
     Returns a watertight :class:`Mesh` of 12 k² faces and 6 k² + 2 vertices, radius about 1.
     """
@@ -43,5 +45,6 @@ def rough_sphere(n_faces: int, seed: int = 0, name: str | None = None) -> Mesh:
         dirs = rng.standard_normal((count, 3)) * freq
         phase = rng.uniform(0, 2 * np.pi, count)
         radius += scale * np.sin(vertices @ dirs.T + phase).mean(axis=1) * np.sqrt(count)
+    radius *= 1 + noise * rng.standard_normal(len(radius))
     vertices *= radius[:, None]
     return from_arrays(vertices, faces, name=name or f"rough-sphere-{len(faces)}")

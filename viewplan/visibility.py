@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import cameras as cam
+from . import solid
 from .errors import InvalidInputError
 from .mesh import Mesh, from_arrays, frozen
 from .rules import Settings
@@ -29,6 +30,12 @@ FORMAT_VERSION = 2
 #: How far in front of a centroid, in pixel footprints, a rendered face's plane may pass and still
 #: count as the same surface (docs/planning.md).
 SURFACE_SLACK_PX = 0.5
+#: Meshes of this many faces or more are drawn with only the faces that can be nearest where
+#: :func:`viewplan.solid.facing` allows it: a third off each view, where vertex work dominates the
+#: render. The image is the same but for depth ties on silhouettes, which both-sided drawing gives
+#: to either face (0.1% of the pairs on a 4K-face CAD mesh, enough to move a greedy plan at RCC
+#: 1 by three views); smaller meshes keep it, so their matrices stay as they were.
+CULL_MIN_FACES = 250_000
 #: Fewer views than this are rendered in-process: spawning a GL process costs about a second.
 MIN_VIEWS_PER_JOB = 24
 
@@ -101,14 +108,15 @@ def compute(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
     """
     n = len(cameras)
     jobs = resolve_jobs(jobs, n)
+    facing = solid.facing(mesh, cameras.position) if mesh.n_faces >= CULL_MIN_FACES else np.zeros(n, np.int8)
     with tempfile.TemporaryDirectory(prefix="viewplan-rows-") as tmp:
         rows = RowFiles(Path(tmp), n, progress)
         if executor is not None:
-            _render_sharded(mesh, cameras, settings, executor, rows)
+            _render_sharded(mesh, cameras, settings, facing, executor, rows)
         elif jobs == 1:
-            _render_rows(mesh, cameras, settings, 0, n, rows.put)
+            _render_rows(mesh, cameras, settings, facing, 0, n, rows.put)
         else:
-            _render_parallel(mesh, cameras, settings, jobs, rows)
+            _render_parallel(mesh, cameras, settings, facing, jobs, rows)
         pixels = rows.matrix(mesh.n_faces)
     return Visibility(mesh, cameras, pixels, settings)
 
@@ -147,16 +155,17 @@ class RowFiles:
         return sp.csr_matrix((data, indices, indptr), shape=(self.n_views, n_faces), copy=False)
 
 
-def _render_rows(mesh, cameras, settings, start, stop, sink=None) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Rows (faces, pixel counts) of cameras ``start:stop``; each is passed to ``sink(i, [row])`` as
-    it is made instead, when given."""
+def _render_rows(mesh, cameras, settings, facing, start, stop, sink=None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Rows (faces, pixel counts) of cameras ``start:stop``, each drawn with its ``facing``
+    (:func:`viewplan.solid.facing`, (V,)); each is passed to ``sink(i, [row])`` as it is made
+    instead, when given."""
     from .render import IdRenderer, pixel_counts
 
     rows = []
     face_type = _face_dtype(mesh.n_faces)
     with IdRenderer(mesh, cameras.width, cameras.height) as renderer:
         for i in range(start, stop):
-            raw = renderer.raw_ids(cameras, i)
+            raw = renderer.raw_ids(cameras, i, int(facing[i]))
             counts = pixel_counts(raw, mesh.n_faces)
             counts[mesh.degenerate] = 0  # zero-area faces never count as coverage
             seen = counts >= settings.min_pixels
@@ -172,15 +181,15 @@ def _render_rows(mesh, cameras, settings, start, stop, sink=None) -> list[tuple[
     return rows
 
 
-def render_chunk(mesh, cameras, settings, start: int, stop: int) -> list[tuple[np.ndarray, np.ndarray]]:
+def render_chunk(mesh, cameras, settings, facing, start: int, stop: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """Rows (faces, pixel counts) of cameras ``start:stop``: one task of a sharded render."""
     os.environ.setdefault("LP_NUM_THREADS", "1")
-    return _render_rows(mesh, cameras, settings, start, stop)
+    return _render_rows(mesh, cameras, settings, facing, start, stop)
 
 
-def _render_sharded(mesh, cameras, settings, executor, rows: RowFiles):
+def _render_sharded(mesh, cameras, settings, facing, executor, rows: RowFiles):
     bounds = _chunks(len(cameras), max(8, -(-len(cameras) // 16)))
-    for k, chunk in executor.map(render_chunk, [(mesh, cameras, settings, a, b) for a, b in bounds]):
+    for k, chunk in executor.map(render_chunk, [(mesh, cameras, settings, facing, a, b) for a, b in bounds]):
         rows.put(bounds[k][0], chunk)
 
 
@@ -191,15 +200,15 @@ def _chunks(n: int, size: int) -> list[tuple[int, int]]:
 _WORKER: dict = {}
 
 
-def _worker_init(mesh, cameras, settings) -> None:
+def _worker_init(mesh, cameras, settings, facing) -> None:
     # one rasteriser thread per process: the processes already fill the cores, and llvmpipe's own
     # threads would make them contend
     os.environ.setdefault("LP_NUM_THREADS", "1")
-    _WORKER.update(mesh=mesh, cameras=cameras, settings=settings)
+    _WORKER.update(mesh=mesh, cameras=cameras, settings=settings, facing=facing)
 
 
 def _worker_chunk(start: int, stop: int):
-    return _render_rows(_WORKER["mesh"], _WORKER["cameras"], _WORKER["settings"], start, stop)
+    return _render_rows(_WORKER["mesh"], _WORKER["cameras"], _WORKER["settings"], _WORKER["facing"], start, stop)
 
 
 def start_method() -> str:
@@ -216,7 +225,7 @@ def start_method() -> str:
     return "spawn"
 
 
-def _render_parallel(mesh, cameras, settings, jobs, rows: RowFiles):
+def _render_parallel(mesh, cameras, settings, facing, jobs, rows: RowFiles):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -225,7 +234,7 @@ def _render_parallel(mesh, cameras, settings, jobs, rows: RowFiles):
     # little before it hands its rows on
     bounds = _chunks(n, min(32, max(8, -(-n // (4 * jobs)))))
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context(start_method()), initializer=_worker_init,
-                             initargs=(mesh, cameras, settings)) as pool:
+                             initargs=(mesh, cameras, settings, facing)) as pool:
         futures = {pool.submit(_worker_chunk, a, b): a for a, b in bounds}
         try:
             for f in as_completed(futures):

@@ -127,6 +127,21 @@ def build_parser() -> argparse.ArgumentParser:
     add_spec_options(b, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit"), **small)
     b.add_argument("--meshes", type=int, default=8)
     b.add_argument("--ray", default="local", metavar="ADDRESS", help="host:port, auto, or local (default)")
+    b = bsub.add_parser("scale", help="every step on a generated scan-like mesh: time and peak memory, beside "
+                        "a ray caster")
+    b.add_argument("--faces", type=int, default=1_310_720, help="faces of the generated mesh (default 1,310,720)")
+    b.add_argument("--views", type=int, default=500, help="sphere:N candidates (default 500)")
+    b.add_argument("--width", type=int, default=640, help="image width [pixels] (default 640)")
+    b.add_argument("--height", type=int, default=480, help="image height [pixels] (default 480)")
+    b.add_argument("--noise", type=float, default=0.03,
+                   help="radial vertex noise, a fraction of the radius (default 0.03: a noisy scan)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the generated mesh (default 0)")
+    b.add_argument("--time-limit", type=float, default=60.0, help="best's time limit [s] (default 60)")
+    b.add_argument("--reference-views", type=int, default=100,
+                   help="views the ray caster casts (default 100; it reports views/s)")
+    b.add_argument("--jobs", type=int, default=None, help="rendering processes (unset: all cores)")
+    b.add_argument("--keep", default=None, metavar="DIR", help="keep the mesh and the matrix in DIR")
+    b.add_argument("--out", default=None, help="write the figures as JSON here, after every step")
     p.set_defaults(func=cmd_bench)
 
     # Other layers add commands (``serve`` from viewplan_server) without this package importing them.
