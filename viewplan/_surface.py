@@ -15,15 +15,32 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def _occludes(center, normal, origin, d, s_max):
-    """Whether the segment origin + s d (the centroid at s = 1) crosses the plane through
-    ``center`` with ``normal`` at some 0 < s < s_max."""
-    denom = normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2]
+def _occludes(plane, d0, d1, d2, s_max):
+    """Whether the segment origin + s d (the centroid at s = 1) crosses the plane (n, n . (c - origin))
+    of a drawn face at some 0 < s < s_max."""
+    denom = plane[0] * d0 + plane[1] * d1 + plane[2] * d2
     if denom == 0.0:
         return False  # edge-on plane: no crossing to place
-    q0, q1, q2 = center[0] - origin[0], center[1] - origin[1], center[2] - origin[2]
-    s = (normal[0] * q0 + normal[1] * q1 + normal[2] * q2) / denom
+    s = plane[3] / denom
     return 0.0 < s < s_max
+
+
+@njit(cache=True)
+def _planes(centers, normals, origin, raw_ids):
+    """(H, W, 4) per pixel the plane of the face drawn there, as its normal n and n . (c - origin) for
+    its centroid c (zeros on the background): each drawn face is read once per pixel, in image order,
+    rather than once per face whose centroid falls there, in face order."""
+    h, w = raw_ids.shape
+    out = np.zeros((h, w, 4))
+    for r in range(h):
+        for c in range(w):
+            o = np.int64(raw_ids[r, c]) - 1
+            if o >= 0:
+                q0, q1, q2 = centers[o, 0] - origin[0], centers[o, 1] - origin[1], centers[o, 2] - origin[2]
+                n0, n1, n2 = normals[o, 0], normals[o, 1], normals[o, 2]
+                out[r, c, 0], out[r, c, 1], out[r, c, 2] = n0, n1, n2
+                out[r, c, 3] = n0 * q0 + n1 * q1 + n2 * q2
+    return out
 
 
 @njit(cache=True)
@@ -37,13 +54,14 @@ def centroid_visible(centers, normals, faces, origin, rotation, tan_half, znear,
     """
     h, w = raw_ids.shape
     aspect = w / h
+    planes = _planes(centers, normals, origin, raw_ids)
     for j in range(len(faces)):
         out[j] = False
         f = faces[j]
-        d = centers[f] - origin
-        lx = d[0] * rotation[0, 0] + d[1] * rotation[1, 0] + d[2] * rotation[2, 0]
-        ly = d[0] * rotation[0, 1] + d[1] * rotation[1, 1] + d[2] * rotation[2, 1]
-        depth = -(d[0] * rotation[0, 2] + d[1] * rotation[1, 2] + d[2] * rotation[2, 2])
+        d0, d1, d2 = centers[f, 0] - origin[0], centers[f, 1] - origin[1], centers[f, 2] - origin[2]
+        lx = d0 * rotation[0, 0] + d1 * rotation[1, 0] + d2 * rotation[2, 0]
+        ly = d0 * rotation[0, 1] + d1 * rotation[1, 1] + d2 * rotation[2, 1]
+        depth = -(d0 * rotation[0, 2] + d1 * rotation[1, 2] + d2 * rotation[2, 2])
         if depth <= znear or depth >= zfar:
             continue
         x = lx / (depth * tan_half * aspect)
@@ -52,11 +70,12 @@ def centroid_visible(centers, normals, faces, origin, rotation, tan_half, znear,
             continue
         px = (x + 1.0) * 0.5 * w
         py = (y + 1.0) * 0.5 * h
-        dist = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         s_max = 1.0 - slack_px * depth * 2.0 * tan_half / h / dist  # footprint: depth * 2 tan / h per pixel
-        o = np.int64(raw_ids[min(int(py), h - 1), min(int(px), w - 1)]) - 1
+        row, col = min(int(py), h - 1), min(int(px), w - 1)
+        o = np.int64(raw_ids[row, col]) - 1
         if o >= 0:
-            visible = o == f or not _occludes(centers[o], normals[o], origin, d, s_max)
+            visible = o == f or not _occludes(planes[row, col], d0, d1, d2, s_max)
         else:
             # background at the centroid's pixel: on a silhouette, where the surface drawn on the
             # neighbouring pixel centres is what may hide it (nothing drawn there: it stands alone)
@@ -66,6 +85,6 @@ def centroid_visible(centers, normals, faces, origin, rotation, tan_half, znear,
             for r in range(r0, min(r0 + 2, h)):
                 for c in range(c0, min(c0 + 2, w)):
                     o = np.int64(raw_ids[r, c]) - 1
-                    if o >= 0 and o != f and _occludes(centers[o], normals[o], origin, d, s_max):
+                    if o >= 0 and o != f and _occludes(planes[r, c], d0, d1, d2, s_max):
                         visible = False
         out[j] = visible
