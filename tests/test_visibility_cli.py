@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from viewplan import bench_scale, shapes
 from viewplan import cameras as vc
 from viewplan import mesh as vm
 from viewplan import visibility as vv
@@ -61,6 +62,25 @@ def test_large_members_are_memory_mapped_and_version_1_files_load(tmp_path, monk
     np.savez_compressed(tmp_path / "v1.npz", **old)
     back = vv.load(tmp_path / "v1.npz")
     assert back.pixels.has_canonical_format and (back.pixels != vis.pixels).nnz == 0
+
+
+def test_culling_large_closed_meshes_keeps_the_matrix(monkeypatch):
+    m = shapes.rough_sphere(12_000, seed=1)
+    cams = vc.generate("sphere:48", m, 160, 120)
+    both = vv.compute(m, cams)
+    monkeypatch.setattr(vv, "CULL_MIN_FACES", 0)
+    culled = vv.compute(m, cams)
+    a, b = both.pixels.astype(bool), culled.pixels.astype(bool)
+    assert (a != b).nnz <= 1e-3 * a.nnz  # depth ties on silhouettes at most
+    assert a.nnz > 48 * 2000
+
+
+def test_the_scale_bench_measures_a_process_tree_s_peak_memory():
+    grow = "import numpy as np, time; a = np.ones(300 * 2**20 // 8); time.sleep(0.3); print(a.size)"
+    seconds, peak, out = bench_scale.measure([sys.executable, "-c", grow], {})
+    assert out.strip() == str(300 * 2**20 // 8) and peak >= 300 * 2**20 and seconds >= 0.3
+    with pytest.raises(RuntimeError, match="failed"):
+        bench_scale.measure([sys.executable, "-c", "raise SystemExit(3)"], {})
 
 
 def test_thresholds_and_limits(tmp_path):

@@ -8,6 +8,9 @@ import sys
 def progress_bar(desc: str, total: int | None = None, unit: str = "view"):
     from tqdm import tqdm
 
+    # no monitor thread: with one running, rendering processes must be spawned rather than forked
+    # (viewplan.visibility.start_method), each importing everything again
+    tqdm.monitor_interval = 0
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True, leave=False)
 
 
