@@ -182,3 +182,26 @@ def test_each_agent_explores_by_its_default_schedule(method, explores):
     default = states(None)
     assert default == states(explores)
     assert default != states(explores + 1)
+
+
+@pytest.mark.parametrize("method", ["sarsa", "watkins-q", "td"])
+def test_each_agent_explores_on_its_default_schedule(method, monkeypatch):
+    # the paper: Watkins-Q explores in the first half of its episodes; SARSA and TD follow their values
+    inst = random_instance(3, views=12)
+    explored_in = []
+    original = planning.AGENT_CLASSES[method].epsilon_greedy
+
+    def recording(agent, s):
+        a, explored = original(agent, s)
+        explored_in.append((agent.episodes_done, explored))
+        return a, explored
+
+    monkeypatch.setattr(planning.AGENT_CLASSES[method], "epsilon_greedy", recording)
+    agent, _ = planning.train(inst, method, 1.0, episodes=16, config=Config(epsilon=1.0, seed=4))
+    assert agent.config.explore_episodes is None and agent.episodes_done == 16
+    explored = sorted({k for k, e in explored_in if e})
+    if method == "watkins-q":
+        assert explored == list(range(8))  # with ε = 1 every choice of the first 8 episodes is random
+        assert all(not e for k, e in explored_in if k >= 8)
+    else:
+        assert explored == [] and not agent.exploring()
