@@ -19,15 +19,15 @@ import numpy as np
 SAMPLE_S = 0.05
 
 
-def tree_rss(pid: int) -> int:
-    """Bytes resident in process ``pid`` and its descendants (pages shared after a fork are counted
-    in each process, so this is an upper bound)."""
+def tree_memory(pid: int) -> int:
+    """Bytes resident in process ``pid`` and its descendants, a page shared by n of them counted 1/n
+    in each (the proportional set size: forked render processes share the mesh with their parent)."""
     total, stack = 0, [pid]
     while stack:
         p = stack.pop()
         try:
-            with open(f"/proc/{p}/status") as f:
-                total += next((int(line.split()[1]) * 1024 for line in f if line.startswith("VmRSS:")), 0)
+            with open(f"/proc/{p}/smaps_rollup") as f:
+                total += next((int(line.split()[1]) * 1024 for line in f if line.startswith("Pss:")), 0)
             for task in os.listdir(f"/proc/{p}/task"):
                 with open(f"/proc/{p}/task/{task}/children") as f:
                     stack.extend(int(c) for c in f.read().split())
@@ -37,8 +37,9 @@ def tree_rss(pid: int) -> int:
 
 
 def measure(cmd: list[str], env: dict) -> tuple[float, int, str]:
-    """Run ``cmd``; its wall seconds, the peak of its process tree's resident memory (sampled, and
-    never below the main process's own peak) and its standard output. A failing step raises."""
+    """Run ``cmd``; its wall seconds, the peak of its process tree's memory (:func:`tree_memory`,
+    sampled, and never below the main process's own resident peak) and its standard output. A
+    failing step raises."""
     t = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     peak = 0
@@ -49,7 +50,7 @@ def measure(cmd: list[str], env: dict) -> tuple[float, int, str]:
         pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
         if pid:
             break
-        peak = max(peak, tree_rss(proc.pid))
+        peak = max(peak, tree_memory(proc.pid))
         time.sleep(SAMPLE_S)
     seconds = time.perf_counter() - t
     reader.join()
@@ -109,7 +110,7 @@ def run(args) -> int:
         _write_ply(mesh, mesh_path)
         print(f"mesh: {mesh.n_faces} faces, {len(mesh.vertices)} vertices, noise {args.noise:g} "
               f"({time.perf_counter() - t:.1f} s to make); {args.views} views at {args.width}x{args.height}, "
-              f"surface visibility; peak memory is the process tree's resident set", flush=True)
+              f"surface visibility; peak memory is the process tree's proportional set size", flush=True)
         cli = [sys.executable, "-m", "viewplan.cli"]
         vis_path = work / "visibility.npz"
         results = {"faces": mesh.n_faces, "views": args.views, "width": args.width, "height": args.height,
