@@ -17,8 +17,9 @@ COPY client ./client
 COPY viewplan_ray ./viewplan_ray
 COPY proto ./proto
 COPY scripts ./scripts
-# the same install path as CI: scripts/setup.sh (apt step already satisfied above)
-RUN bash scripts/setup.sh && ln -s /opt/viewplan/.venv/bin/viewplan /opt/viewplan/.venv/bin/viewplan-client /usr/local/bin/
+# the same install path as CI: scripts/setup.sh (apt step already satisfied above); a service has
+# no use for the 3D viewer, so no Node.js
+RUN bash scripts/setup.sh --no-viewer && ln -s /opt/viewplan/.venv/bin/viewplan /opt/viewplan/.venv/bin/viewplan-client /usr/local/bin/
 
 RUN useradd --create-home --uid 10001 viewplan && mkdir /data && chown viewplan /data
 USER viewplan

@@ -167,7 +167,7 @@ LAYERS = [
     ("viewplan.cameras", "viewplan.scene", "viewplan.shapes"),
     ("viewplan.spec", "viewplan.coverage", "viewplan.render"),
     ("viewplan.visibility", "viewplan.planners", "viewplan.rl"),
-    ("viewplan.methods", "viewplan.report.pictures"),
+    ("viewplan.methods", "viewplan.report.pictures", "viewplan.viewer"),
     ("viewplan.pipeline",),
     ("viewplan.batch", "viewplan.report", "viewplan.bench", "viewplan.bench_scale", "viewplan.cli", "viewplan"),
     ("viewplan_client", "viewplan_server", "viewplan_ray"),

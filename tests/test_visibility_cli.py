@@ -168,3 +168,4 @@ def test_demo_runs_end_to_end(tmp_path, monkeypatch):
     assert plans["td"]["n_views"] <= plans["greedy"]["n_views"]
     assert plans["exact"]["lower_bound"] <= plans["exact"]["n_views"] <= plans["td"]["n_views"]
     assert (tmp_path / "demo" / "coverage.png").stat().st_size > 1000
+    assert "viewplan-data" in (tmp_path / "demo" / "viewer.html").read_text()

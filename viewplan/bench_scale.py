@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-#: Seconds between samples of a step's memory.
-SAMPLE_S = 0.05
+#: Seconds between samples of a step's memory (reading a big process's proportional set size costs a few ms).
+SAMPLE_S = 0.5
 
 
 def tree_memory(pid: int) -> int:

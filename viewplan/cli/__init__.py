@@ -21,6 +21,7 @@ from .commands import (
     cmd_plan,
     cmd_report,
     cmd_train,
+    cmd_view,
     cmd_visibility,
 )
 from .options import AGENT_OPTIONS, TOUR_OPTIONS, VISIBILITY_OPTIONS, add_spec_options, flag, joined
@@ -73,6 +74,14 @@ def build_parser() -> argparse.ArgumentParser:
     for name, options in waypoints.OPTIONS.items():
         p.add_argument(name, **options)
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("view", help="a plan in 3D: one HTML page that opens offline in a browser")
+    p.add_argument("input", help="a plan JSON (viewplan plan --json) or a visibility .npz")
+    p.add_argument("--visibility", default=None, metavar="VIS_NPZ",
+                   help="the plan's visibility file (default: the cache entry the plan names)")
+    p.add_argument("--out", default=None, help="the page (default: INPUT's name with .html)")
+    p.add_argument("--serve", action="store_true", help="also serve it from 127.0.0.1 on a free port")
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("demo", help="plan a built-in mesh end to end and write pictures")
     p.add_argument("--out", default="viewplan-demo")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, ViewplanError
 from ..spec import JobSpec, spec_from_args
 from .progress import Bars
 
@@ -137,7 +137,7 @@ def cmd_batch(args) -> int:
 
 def cmd_demo(args) -> int:
     from .. import mesh as vm
-    from .. import pipeline
+    from .. import pipeline, viewer
     from ..report import pictures
 
     mesh = vm.builtin("two-boxes")
@@ -158,6 +158,41 @@ def cmd_demo(args) -> int:
     pictures.multiplicity_render(mesh, seen, plans[0].views, out / "greedy_overlap.png")
     (out / "plans.json").write_text(json.dumps([p.to_dict() for p in plans], indent=1))
     print(f"pictures: {png} (best plan, {best.method}), {out / 'greedy_overlap.png'}; plans: {out / 'plans.json'}")
+    try:
+        page = viewer.write(vis, best.to_dict(), out / "viewer.html")
+        print(f"3D viewer (opens offline in a browser): {page.resolve()}")
+    except ViewplanError as exc:  # set up without Node.js (scripts/setup.sh --no-viewer)
+        print(f"3D viewer: not written ({exc})")
+    return 0
+
+
+def cmd_view(args) -> int:
+    import threading
+
+    from .. import viewer
+    from .. import visibility as vv
+
+    source = Path(args.input)
+    if source.suffix.lower() == ".npz":
+        vis, plan = vv.load(source), None
+    else:
+        try:
+            plan = json.loads(source.read_text())
+        except (OSError, ValueError) as exc:
+            raise InvalidInputError(f"cannot read a plan JSON from {source.name}: {exc.__class__.__name__}",
+                                    "input") from None
+        if not isinstance(plan, dict) or "views" not in plan:
+            raise InvalidInputError(f"{source.name} is not a plan JSON (viewplan plan --json)", "input")
+        vis = viewer.visibility_of(plan, args.visibility)
+    out = viewer.write(vis, plan, args.out or source.with_suffix(".html").name)
+    print(f"{out.resolve()}: {vis.mesh.n_faces} faces, {len(plan['views']) if plan else vis.n_views} views")
+    if args.serve:
+        server, url = viewer.serve(out)
+        print(f"serving on {url} (127.0.0.1 only); Ctrl-C stops", flush=True)
+        try:
+            threading.Event().wait()
+        except KeyboardInterrupt:
+            server.shutdown()
     return 0
 
 
