@@ -55,7 +55,8 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
         assert all(int(rows[m][k]) <= int(rows["Greedy"][k]) for m in ("SARSA", "Watkins-Q", "TD"))
         assert int(rows["Proven lower bound"][k]) <= int(rows["Exact (best plan)"][k])
     for name in ("fig7_convergence.png", "fig8_views_vs_rcc.png", "meshes/box_coverage.png",
-                 "meshes/box_greedy_overlap.png", "meshes/box_fig6.png", "meshes/ball_fig6.png", "run.json"):
+                 "meshes/box_greedy_overlap.png", "meshes/box_fig6.png", "meshes/ball_fig6.png",
+                 "meshes/box_viewer.html", "run.json"):
         assert (out / name).stat().st_size > 100
     scene = trimesh.load(out / "meshes" / "box_coverage.glb")
     assert "coverage" in scene.geometry and any(k.startswith("camera_") for k in scene.geometry)

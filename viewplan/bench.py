@@ -17,7 +17,48 @@ def run(args) -> int:
 
         return bench_scale.run(args)
     return {"visibility": bench_visibility, "nbv": bench_nbv, "rl": bench_rl, "batch": bench_batch,
-            "branch": bench_branch}[args.what](args)
+            "branch": bench_branch, "viewer": bench_viewer}[args.what](args)
+
+
+def bench_viewer(args) -> int:
+    """Seconds from navigation to the viewer's first frame of a greedy plan on ``args.mesh`` in
+    headless Chromium (Playwright, Debian's browser, offline), beside a blank page's load in the same
+    browser; the best of ``args.repeat`` loads each."""
+    import tempfile
+    from pathlib import Path
+
+    from playwright.sync_api import sync_playwright
+
+    from . import pipeline, viewer
+    from .spec import spec_from_args
+
+    result = pipeline.run(spec_from_args(args, mesh=args.mesh, method="greedy"))
+    with tempfile.TemporaryDirectory(prefix="vpviewer-") as tmp:
+        page_path = viewer.write(result.visibility, result.to_dict(), Path(tmp) / "plan.html")
+        blank = Path(tmp) / "blank.html"
+        blank.write_text("<!doctype html><body data-ready='1'></body>")
+        times = {}
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=args.chromium, args=[
+                "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"])
+            context = browser.new_context(offline=True, viewport={"width": 1280, "height": 800})
+            for name, path in (("blank page", blank), ("viewer", page_path)):
+                best = float("inf")
+                for _ in range(args.repeat):
+                    page = context.new_page()
+                    t = time.perf_counter()
+                    page.goto(path.as_uri(), timeout=120_000)
+                    page.wait_for_selector("body[data-ready='1']", state="attached", timeout=120_000)
+                    best = min(best, time.perf_counter() - t)
+                    page.close()
+                times[name] = best
+            browser.close()
+        size = page_path.stat().st_size
+    mesh = result.visibility.mesh
+    print(f"{mesh.name}: {mesh.n_faces} faces, plan of {result.plan.n_views} views; page {size / 2**20:.1f} MiB")
+    for name, sec in times.items():
+        print(f"{name:<11} {sec:6.2f} s to its first frame (best of {args.repeat})")
+    return 0
 
 
 def bench_visibility(args) -> int:

@@ -136,6 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_spec_options(b, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit"), **small)
     b.add_argument("--meshes", type=int, default=8)
     b.add_argument("--ray", default="local", metavar="ADDRESS", help="host:port, auto, or local (default)")
+    b = bsub.add_parser("viewer", help="the 3D viewer's load time in headless Chromium, beside a blank page")
+    b.add_argument("mesh")
+    add_spec_options(b, VISIBILITY_OPTIONS, **small)
+    b.add_argument("--repeat", type=int, default=3, help="loads of each page; the best counts (default 3)")
+    b.add_argument("--chromium", default="/usr/bin/chromium", help="the browser (default: Debian's)")
     b = bsub.add_parser("scale", help="every step on a generated scan-like mesh: time and peak memory, beside "
                         "a ray caster")
     b.add_argument("--faces", type=int, default=1_310_720, help="faces of the generated mesh (default 1,310,720)")

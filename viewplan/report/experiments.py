@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import mesh as vm
 from .. import methods as vmethods
-from .. import pipeline, registry
+from .. import pipeline, registry, viewer
 from ..errors import ViewplanError
 from . import pictures
 from .settings import ReportSpec, split_method
@@ -165,6 +165,10 @@ def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
         pictures.multiplicity_render(mesh, seen, ctx["greedy"].views, folder / f"{res.name}_greedy_overlap.png",
                                      size=(640, 480))
     pictures.export_coverage_scene(mesh, seen, cams, best.views, folder / f"{res.name}_coverage.glb")
+    try:
+        viewer.write(ctx["vis"], best.to_dict(), folder / f"{res.name}_viewer.html")
+    except ViewplanError:  # set up without the viewer (scripts/setup.sh --no-viewer): the pictures stand
+        pass
     agents = ctx.get("agents") or {}
     if agents:  # Fig. 6 for TD (the paper's), else the first agent run
         from ..rl.plots import write_value_scatter
