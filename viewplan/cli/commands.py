@@ -220,7 +220,7 @@ def cmd_report(args) -> int:
                       fig8_rccs=tuple(args.fig8_rccs), fig8_episodes=args.fig8_episodes,
                       fig8_time_limit=args.fig8_time_limit)
     if args.from_results:
-        return experiments.merge(args.from_results, args.out, spec.methods)
+        return experiments.merge(args.from_results, args.out, spec.methods, experiments.fig8_budget(spec))
     if not args.inputs:
         raise InvalidInputError("give mesh files or folders, or --from-results", "inputs")
     return experiments.run(spec, args.inputs, args.out, args.resume, args.ray)

@@ -222,7 +222,8 @@ def _fmt(x, digits=2):
     return None if x is None else round(float(x), digits)
 
 
-def write_figures(out: Path, results: list[MeshResult], methods) -> None:
+def write_figures(out: Path, results: list[MeshResult], methods, fig8_budget: str = "") -> None:
+    """Figures 7 and 8; ``fig8_budget`` says in Figure 8's caption what its re-planned RCCs ran with."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -251,17 +252,55 @@ def write_figures(out: Path, results: list[MeshResult], methods) -> None:
 
     rccs = sorted({rcc for r in ok for rcc in r.by_rcc}, reverse=True)
     if rccs:
-        fig, ax = plt.subplots(figsize=(7, 4))
-        for m in methods:
-            ys = [np.mean([r.by_rcc[rcc][m] for r in ok if rcc in r.by_rcc]) for rcc in rccs]
-            ax.plot(rccs, ys, "o-", label=LABELS[m])
-        # log scale: the last percent of area can cost most of the views
-        ax.set(xlabel="RCC", ylabel="views (mean over meshes, log scale)", title="Figure 8: views vs RCC",
-               yscale="log")
-        ax.invert_xaxis()
-        ax.legend()
-        fig.savefig(out / "fig8_views_vs_rcc.png", dpi=130, bbox_inches="tight")
-        plt.close(fig)
+        write_fig8(out, ok, methods, rccs, fig8_budget)
+
+
+#: Figure 8's colours (Okabe-Ito, colour-blind-safe) and lines: baselines dashed, exact dotted.
+FIG8_STYLE = {"greedy": ("#000000", "--"), "alternating": ("#e69f00", "--"), "textbook-greedy": ("#999999", "--"),
+              "multistart-greedy": ("#56b4e9", "--"), "exact": ("#009e73", ":"), "sarsa": ("#d55e00", "-"),
+              "watkins-q": ("#0072b2", "-"), "td": ("#cc79a7", "-")}
+
+
+def write_fig8(out: Path, ok: list, methods, rccs, budget: str) -> None:
+    """Figure 8: total views against the RCC over the meshes re-planned at every RCC, one panel per
+    protocol of the agents (baselines in both), with the difference from greedy below: the
+    direction of each gap is what the figure is for."""
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in ok if all(rcc in r.by_rcc for rcc in rccs)]
+    x = [float(rcc) for rcc in rccs]
+    total = {m: np.array([sum(r.by_rcc[rcc][m] for r in rows) for rcc in rccs], float)
+             for m in methods if all(m in r.by_rcc[rcc] for r in rows for rcc in rccs)}
+    if "greedy" not in total:
+        return
+    baselines = [m for m in total if split_method(m)[0] not in registry.AGENTS]
+    panels = [("paper", "the paper's protocol (policy alone)"), ("product", "our protocol")]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True, sharey="row", height_ratios=(3, 2))
+    for col, (protocol, title) in enumerate(panels):
+        shown = baselines + [m for m in total if split_method(m)[0] in registry.AGENTS
+                             and (split_method(m)[1] == "paper") == (protocol == "paper")]
+        for m in shown:
+            colour, line = FIG8_STYLE.get(split_method(m)[0], ("#444444", "-"))
+            label = LABELS[m].replace(" (paper's protocol)", "")
+            axes[0, col].plot(x, total[m], line, color=colour, marker="o", ms=4, label=label)
+            axes[1, col].plot(x, total[m] - total["greedy"], line, color=colour, marker="o", ms=4)
+        axes[0, col].set_title(f"agents under {title}")
+        axes[1, col].axhline(0, color="#000000", lw=0.8)
+        axes[1, col].set_xlabel("RCC")
+        axes[0, col].legend(fontsize=8, ncol=2)
+    axes[0, 0].invert_xaxis()
+    axes[1, 0].set_xticks(x)
+    axes[0, 0].set_ylabel(f"views, total over {len(rows)} meshes")
+    axes[1, 0].set_ylabel("views minus greedy's\n(below 0: fewer than greedy)")
+    fig.suptitle("Figure 8: views against the RCC", fontsize=12)
+    at_table = sum(1 for r in rows if float(r.rcc) == x[0])
+    fig.text(0.5, -0.03, f"{len(rows)} meshes. At RCC {rccs[0]} the {at_table} that Table 1 plans there carry its plans "
+             "(its episodes, its exact solver's time limit); every other point was re-planned with "
+             f"{budget or 'the report options fig8_episodes and fig8_time_limit'}.", ha="center", fontsize=8,
+             wrap=True)
+    fig.tight_layout()
+    fig.savefig(out / "fig8_views_vs_rcc.png", dpi=130, bbox_inches="tight")
+    plt.close(fig)
 
 
 class Quiet:
@@ -356,7 +395,7 @@ def run(spec: ReportSpec, inputs, out, resume: bool = False, ray: str | None = N
         done = [r for _, r in results]
         write_results(out, done)
         write_table(out, done, spec.methods)
-        write_figures(out, done, spec.methods)
+        write_figures(out, done, spec.methods, fig8_budget(spec))
         log.bar.update(1)
     log.close()
     results = [r for _, r in results]
@@ -370,7 +409,11 @@ def run(spec: ReportSpec, inputs, out, resume: bool = False, ray: str | None = N
     return 0
 
 
-def merge(from_results, out, methods) -> int:
+def fig8_budget(spec: ReportSpec) -> str:
+    return f"{spec.fig8_episodes} episodes per agent and {spec.fig8_time_limit:g} s for the exact solver"
+
+
+def merge(from_results, out, methods, budget: str = "") -> int:
     """Rebuild table and figures in folder ``out`` from saved ``results.json`` files (e.g. of runs
     split across cores), with the table rows ``methods``."""
     out = Path(out)
@@ -383,7 +426,7 @@ def merge(from_results, out, methods) -> int:
                 results.append(r)
     write_results(out, results)
     write_table(out, results, methods)
-    write_figures(out, results, methods)
+    write_figures(out, results, methods, budget)
     print(f"report: merged {len(results)} meshes from {len(from_results)} files -> {out}/table.md")
     return 0
 
