@@ -31,6 +31,10 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
     assert records["box"]["episodes"] == 15 and records["box"]["visibility"] == "surface"
     assert records["ball"]["episodes"] == 25 and len(records["ball"]["histories"]["td"]) == 25
     assert records["box"]["protocol"]["td:paper"] == "paper" and records["box"]["protocol"]["td"] == "product"
+    for r in (r for r in records.values() if not r["error"]):  # the ablation: greedy from the chosen start
+        paper = {m.split(":")[0] for m in r["views"] if m.endswith(":paper")}
+        assert paper and set(r["greedy_from_policy_start"]) == paper
+        assert all(r["lower_bound"] <= n <= r["candidates"] for n in r["greedy_from_policy_start"].values())
     # both protocols plan with one training of each agent: the same plans as training apart
     from viewplan import pipeline
     from viewplan.spec import JobSpec

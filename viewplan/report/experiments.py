@@ -16,6 +16,7 @@ from .. import mesh as vm
 from .. import methods as vmethods
 from .. import pipeline, registry, viewer
 from ..errors import ViewplanError
+from ..planners import greedy
 from . import pictures
 from .settings import ReportSpec, split_method
 
@@ -63,6 +64,9 @@ class MeshResult:
     visibility: str = ""
     episodes: int | None = None  # per agent
     protocol: dict = field(default_factory=dict)  # method -> product | paper
+    #: agent -> views of greedy NBV(0) from the start its paper-protocol plan chose: what learned λ
+    #: adds over that start alone
+    greedy_from_policy_start: dict = field(default_factory=dict)
     error: str = ""
 
 
@@ -104,6 +108,10 @@ def run_mesh(path: Path, spec: ReportSpec, log) -> tuple[MeshResult, dict | None
         plans[method] = p
         res.views[method], res.seconds[method] = p.n_views, p.seconds
         if name in registry.AGENTS:
+            if protocol == "paper" and p.params["policy_plan"]:
+                start = p.params["policy_plan"][0]
+                res.greedy_from_policy_start[name] = len(greedy.multistart(pipeline.instance_of(vis), rcc,
+                                                                           [start])[0].chosen)
             res.protocol[method] = protocol
             res.ms_per_episode[method] = p.params["ms_per_episode"]
             res.sources[method] = p.source
@@ -192,6 +200,11 @@ def write_table(out: Path, results: list[MeshResult], methods) -> None:
         rows.append((f"{LABELS[m]} ms/episode", [_fmt(r.ms_per_episode.get(m)) for r in ok]))
     for m in agents:
         rows.append((f"{LABELS[m]} plan source", [r.sources.get(m) for r in ok]))
+    for m in agents:
+        name, protocol = split_method(m)
+        if protocol == "paper" and any(name in r.greedy_from_policy_start for r in ok):
+            rows.append((f"Greedy from the start {LABELS[m]} chose",
+                         [r.greedy_from_policy_start.get(name) for r in ok]))
     rows.append(("Planning time, greedy (s)", [_fmt(r.seconds.get("greedy"), 3) for r in ok]))
     names = [r.name for r in ok]
     with open(out / "table.csv", "w", newline="") as f:
@@ -294,8 +307,8 @@ def write_fig8(out: Path, ok: list, methods, rccs, budget: str) -> None:
     axes[1, 0].set_ylabel("views minus greedy's\n(below 0: fewer than greedy)")
     fig.suptitle("Figure 8: views against the RCC", fontsize=12)
     at_table = sum(1 for r in rows if float(r.rcc) == x[0])
-    fig.text(0.5, -0.03, f"{len(rows)} meshes. At RCC {rccs[0]} the {at_table} that Table 1 plans there carry its plans "
-             "(its episodes, its exact solver's time limit); every other point was re-planned with "
+    fig.text(0.5, -0.03, f"{len(rows)} meshes. At RCC {rccs[0]} the {at_table} that Table 1 plans there carry its "
+             "plans (its episodes, its exact solver's time limit); every other point was re-planned with "
              f"{budget or 'the report options fig8_episodes and fig8_time_limit'}.", ha="center", fontsize=8,
              wrap=True)
     fig.tight_layout()
