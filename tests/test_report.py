@@ -89,12 +89,18 @@ def test_fig6_pairs_each_visited_state_with_its_return():
 
     inst = random_instance(44, views=12)
     agent = planning.train(inst, "td", 1.0, episodes=300, seed=0)[0]
-    est, act = value_scatter(agent)
+    d = value_scatter(agent)
+    est, act = d["estimated"], d["actual"]
     views, _ = planning.rollout(agent, int(agent.env.starts[0]))
     first = tuple(views[:1])
     assert -len(views) in act and policy_value(agent, first) in est
     assert np.all(act <= -1) and len(est) == len(act) >= len(agent.env.starts)
     assert np.corrcoef(est, act)[0, 1] > 0.5  # a trained value tracks the return
+    assert d["initial"].sum() == len(np.unique(agent.env.starts))  # every start, each once
+    lengths = {int(c): len(planning.rollout(agent, int(c))[0]) for c in np.unique(agent.env.starts)}
+    assert {x for x, _ in d["best"]} == {-float(min(lengths.values()))}
+    chosen = int(planning.policy_plan(agent, "value")[0][0])  # the paper's protocol starts there
+    assert d["chosen"] == (-float(lengths[chosen]), planning.start_value(agent, chosen))
 
 
 def test_a_report_spec_checks_its_fields():

@@ -178,12 +178,12 @@ def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
     except ViewplanError:  # set up without the viewer (scripts/setup.sh --no-viewer): the pictures stand
         pass
     agents = ctx.get("agents") or {}
-    if agents:  # Fig. 6 for TD (the paper's), else the first agent run
+    if agents:  # Fig. 6: SARSA and TD, as the paper shows them (one training serves both protocols)
         from ..rl.plots import write_value_scatter
 
-        name = next((m for m in ("td:paper", "td") if m in agents), next(iter(agents)))
-        write_value_scatter(agents[name], folder / f"{res.name}_fig6.png",
-                            title=f"{res.name}, {name}: estimated vs actual return")
+        shown = {name: agents[m] for m in agents for name in ("sarsa", "td") if split_method(m)[0] == name}
+        write_value_scatter(shown or {next(iter(agents)): agents[next(iter(agents))]},
+                            folder / f"{res.name}_fig6.png", title=f"{res.name}: estimated against actual return")
 
 
 def write_table(out: Path, results: list[MeshResult], methods) -> None:

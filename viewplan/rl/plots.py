@@ -18,37 +18,72 @@ def policy_value(agent, s: tuple) -> float:
     return max(agent.q(s, a) for a in range(len(agent.config.lambdas)))
 
 
-def value_scatter(agent, max_starts: int = 100) -> tuple[np.ndarray, np.ndarray]:
-    """(n,), (n,): estimated value and actual return of every state the greedy policy visits from
-    (up to ``max_starts`` evenly spread) starts. The actual return of a state k transitions from
-    the end is -(k + 1): -1 per view added, and the terminal target -1 of the algorithm boxes."""
-    starts = agent.env.starts
-    starts = starts[np.linspace(0, len(starts) - 1, min(max_starts, len(starts))).astype(int)]
+def value_scatter(agent, max_starts: int | None = None) -> dict:
+    """The states the greedy policy visits from every start (or ``max_starts`` evenly spread ones):
+    ``estimated`` (n,) values, ``actual`` (n,) returns, ``initial`` (n,) bool (one-view states, the
+    starts), and the ``chosen`` start (highest estimated value, the paper's) and the ``best`` starts
+    (shortest rollouts) as (actual, estimated) pairs. The actual return of a state k transitions
+    from the end is -(k + 1): -1 per view added, and the terminal target -1 of the algorithm boxes."""
+    starts = np.unique(agent.env.starts)
+    if max_starts is not None and len(starts) > max_starts:
+        starts = starts[np.linspace(0, len(starts) - 1, max_starts).astype(int)]
     seen: dict[tuple, float] = {}
-    for c in np.unique(starts):
+    lengths = {}
+    for c in starts:
         views, _ = rollout(agent, int(c))
+        lengths[int(c)] = len(views)
         for k in range(1, len(views) + 1):
             seen.setdefault(tuple(sorted(views[:k])), -(len(views) - k + 1))
     states = list(seen)
-    return np.array([policy_value(agent, s) for s in states]), np.array([seen[s] for s in states], dtype=float)
+    value = {int(c): start_value(agent, int(c)) for c in starts}
+    chosen = max(value, key=value.get)
+    shortest = min(lengths.values())
+    return {"estimated": np.array([policy_value(agent, s) for s in states]),
+            "actual": np.array([seen[s] for s in states], dtype=float),
+            "initial": np.array([len(s) == 1 for s in states]),
+            "chosen": (-float(lengths[chosen]), value[chosen]),
+            "best": [(-float(shortest), value[c]) for c, n in lengths.items() if n == shortest]}
 
 
-def write_value_scatter(agent, path, title: str = "") -> Path:
-    """Fig. 6: estimated against actual return of the visited states, with the line y = x."""
+def _bars(ax, actual, estimated, offset: float, colour: str, label: str) -> None:
+    """Mean (marker), standard deviation (thick bar) and range (thin bar) of the estimates per actual return."""
+    for i, r in enumerate(np.unique(actual)):
+        e = estimated[actual == r]
+        x = r + offset
+        ax.vlines(x, e.min(), e.max(), color=colour, lw=0.8)
+        ax.vlines(x, e.mean() - e.std(), e.mean() + e.std(), color=colour, lw=4, alpha=0.6)
+        ax.plot(x, e.mean(), "o", color=colour, ms=4, label=label if i == 0 else None)
+
+
+def write_value_scatter(agents, path, title: str = "") -> Path:
+    """Fig. 6 as the paper draws it, one panel per agent (``agents``: name -> trained agent, or one
+    agent): for each actual return, the mean, standard deviation and range of the estimated values
+    of the states with that return, the initial (one-view) states apart, the start the policy chose
+    (highest estimate) and the best starts (shortest rollouts) marked, every start rolled out."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    est, act = value_scatter(agent)
-    fig, ax = plt.subplots(figsize=(5, 5))
-    jitter = np.random.default_rng(0).uniform(-0.15, 0.15, len(act))  # integer returns overlap
-    ax.scatter(act + jitter, est, s=8, alpha=0.5)
-    lo, hi = min(act.min(), est.min()) - 0.5, max(act.max(), est.max()) + 0.5
-    ax.plot([lo, hi], [lo, hi], "k--", lw=1, label="estimated = actual")
-    ax.set(xlabel="actual return (views to go, negated)", ylabel="estimated value", xlim=(lo, hi), ylim=(lo, hi),
-           title=title or f"{agent.name}: estimated vs actual return, {len(act)} states")
-    ax.legend(loc="upper left")
+    if not isinstance(agents, dict):
+        agents = {agents.name: agents}
+    fig, axes = plt.subplots(1, len(agents), figsize=(5.2 * len(agents), 5), squeeze=False)
+    for ax, (name, agent) in zip(axes[0], agents.items(), strict=True):
+        d = value_scatter(agent)
+        est, act, first = d["estimated"], d["actual"], d["initial"]
+        _bars(ax, act[~first], est[~first], -0.12, "#0072b2", "later states")
+        _bars(ax, act[first], est[first], 0.12, "#e69f00", "initial states (starts)")
+        bx, by = zip(*d["best"], strict=True)
+        ax.plot(bx, by, "D", mfc="none", mec="#009e73", ms=8, label="best starts (shortest rollout)")
+        ax.plot(*d["chosen"], "*", color="#d55e00", ms=13, label="start the policy chose (highest estimate)")
+        lo, hi = min(act.min(), est.min()) - 0.5, max(act.max(), est.max()) + 0.5
+        ax.plot([lo, hi], [lo, hi], "k--", lw=1, label="estimated = actual")
+        ax.set(xlabel="actual return (views to go, negated)", ylabel="estimated return", xlim=(lo, hi),
+               ylim=(lo, hi), title=f"{name}: {len(act)} states, {int(first.sum())} starts")
+        ax.legend(loc="upper left", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120, bbox_inches="tight")
