@@ -53,6 +53,10 @@ BRANCH_MAX_VIEWS = 3000
 #: (HiGHS's MIP times vary widely with its start); otherwise it searches on.
 STALL_SHARE = 0.05
 FAR_GAP = 3
+#: (view, face) pairs per second that the boundary structures of NBV (λ > 0) are built from (1.3M
+#: faces x 500 views, 30M pairs: 6 s); alternating-λ and the beam search need them, and are skipped
+#: when the build would outlast the heuristics' share of the time limit.
+EDGE_PAIRS_PER_S = 5e6
 
 
 class _Best:
@@ -63,6 +67,7 @@ class _Best:
         self.history: list[list] = []
         self.lock = threading.Lock()  # the branch and bound reports from its own thread
         self.exact_optimal, self.lp_bound, self.stats = False, None, {}
+        self.notes: list[str] = []
         self.problem = None  # the branch and bound's set-up, once its thread has made it
         self.search: branch.Search | None = None  # the branch and bound's search under way, if any
         self._lp, self._lp_lock = None, threading.Lock()
@@ -192,7 +197,7 @@ def plan_best(instance: Instance, rcc: float, time_limit: float, beam_width: int
         stop[0] = 1
         if worker is not None:  # it stops within a few hundred nodes, or at the end of its set-up
             worker.join(max(0.2, deadline + 0.05 * time_limit - time.perf_counter()))
-    notes = [f"reductions: {best.stats}"] if best.stats else []
+    notes = best.notes + ([f"reductions: {best.stats}"] if best.stats else [])
     if failed:
         if isinstance(failed[0], ViewplanError):
             raise failed[0]
@@ -215,13 +220,17 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
                beam_width: int, stop: np.ndarray, worker: threading.Thread | None) -> None:
     """The heuristics, local search and the exact solver in turn, each reporting to ``best``
     (below RCC 1 the branch and bound's search, ``worker``, first: :func:`_help`)."""
-    for name in ("greedy", "alternating", "textbook-greedy"):
+    boundary = _boundary_affordable(instance, heuristic_deadline)
+    for name in ("greedy", "alternating", "textbook-greedy") if boundary else ("greedy", "textbook-greedy"):
         p = heuristic(instance, name, rcc, deadline if name == "greedy" else heuristic_deadline)
         if meets(p.coverage, rcc):
             best.offer(p.views, name)
-    steps = [(f"beam-{beam_width}", lambda: beam(instance, rcc, beam_width, heuristic_deadline)),
+    if not boundary:
+        best.notes.append(f"alternating-λ and the beam search skipped: building the boundary structures of "
+                          f"{instance.seen.nnz} (view, face) pairs would outlast the heuristics' share of the time")
+    steps = [(f"beam-{beam_width}", lambda: beam(instance, rcc, beam_width, heuristic_deadline) if boundary else None),
              ("multistart-greedy", lambda: multistart(instance, rcc, heuristic_deadline)),
-             ("+prune", lambda: prune(instance, best.views, rcc)),
+             ("+prune", lambda: prune(instance, best.views, rcc, deadline=deadline)),
              ("+swap", lambda: two_for_one(instance, best.views, rcc, heuristic_deadline)),
              ("+recover", lambda: cover_with_fewer(instance, best.problem, best.views, rcc, heuristic_deadline, stop)
               if best.problem is not None else None)]
@@ -236,6 +245,12 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
             _help(instance, rcc, best, deadline, worker, STALL_SHARE * (deadline - best.t0))
         else:
             _exact(instance, rcc, best, deadline, best.views)
+
+
+def _boundary_affordable(instance: Instance, deadline: float) -> bool:
+    """Whether NBV's boundary structures are built, or would be by ``deadline`` (at
+    :data:`EDGE_PAIRS_PER_S`)."""
+    return "_edges" in vars(instance) or instance.seen.nnz / EDGE_PAIRS_PER_S < deadline - time.perf_counter()
 
 
 def _help(instance: Instance, rcc: float, best: _Best, deadline: float, worker: threading.Thread,

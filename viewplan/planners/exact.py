@@ -24,6 +24,10 @@ from .reductions import Reduced, reduce, required_weight
 #: neither building it nor HiGHS's first LP would end in time (1.15M classes x 500 views, 30M
 #: non-zeros: over 30 s and 7 GB, docs/benchmarks.md).
 MODEL_NNZ_PER_S = 2e5
+#: ... nor are the reductions run when even a model this many times smaller than the matrix would be
+#: too large (Lucy's reductions leave a fifth of its rows; on 4M faces x 2,000 views they alone took
+#: 28 s and 7 GB).
+REDUCTION_GAIN = 20
 
 
 @dataclass
@@ -48,6 +52,9 @@ def solve(instance: Instance, rcc: float, time_limit: float, warm_start: list[in
     import highspy
 
     deadline = deadline if deadline is not None else time.perf_counter() + time_limit
+    if instance.seen.nnz > REDUCTION_GAIN * MODEL_NNZ_PER_S * (deadline - time.perf_counter()):
+        return ExactResult([], False, 1, 0.0, {"solver": f"not run: {instance.seen.nnz} (view, face) pairs, "
+                                                     f"{max(deadline - time.perf_counter(), 0):.1f} s left"})
     red = reduce(instance, rcc, deadline=time.perf_counter() + 0.3 * max(0.0, deadline - time.perf_counter()), k=k)
     left = deadline - time.perf_counter()
     if red.rows.nnz > MODEL_NNZ_PER_S * left:

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..coverage import Instance
 from . import branch, greedy
-from .prune import coverage_of
+from .prune import coverage_of, view_counts
 from .record import RCC_TOLERANCE, meets
 
 
@@ -67,7 +67,7 @@ def two_for_one(instance: Instance, views: list[int], rcc: float, deadline: floa
     improved = True
     while improved and len(views) > 1 and time.perf_counter() < deadline:
         improved = False
-        counts = np.asarray(instance.seen[views].sum(axis=0)).ravel()
+        counts = view_counts(instance, views)
         for a in range(len(views)):
             for b in range(a + 1, len(views)):
                 if time.perf_counter() > deadline:
