@@ -46,7 +46,7 @@ def test_the_page_in_a_browser_offline(planned):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, timeout=30_000)
         try:
-            context = browser.new_context(offline=True, viewport={"width": 1100, "height": 700})
+            context = browser.new_context(offline=True, viewport={"width": 900, "height": 560})
             context.on("request", lambda r: requests.append(r.url))
             page = context.new_page()
             page.on("pageerror", lambda e: errors.append(str(e)))
