@@ -274,3 +274,37 @@ def test_transforms_json_holds_each_view_s_camera_to_world_in_the_nerfstudio_con
         # the object's centre is in front of the camera: negative z in camera coordinates
         centre = np.linalg.inv(c2w) @ np.append(2.0 * np.array(plan["object"]["center"]), 1.0)
         assert centre[2] < 0
+
+
+def test_a_dji_wpml_mission_holds_the_views_above_the_take_off_point(tmp_path):
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from viewplan import waypoints
+
+    path = tower_file(tmp_path)
+    spec = JobSpec(mesh=str(path), cameras="orbit:2x8", width=48, height=36, ground="auto", rcc=0.95,
+                   tour_start=(4.0, 0.0, 0.0), cache_dir=str(tmp_path / "cache"))
+    plan = pipeline.run(spec).to_dict()
+    files = waypoints.write(plan, "wpml", tmp_path / "mission.kmz", origin=(47.0, 8.0, 400.0))
+    ns = {"kml": "http://www.opengis.net/kml/2.2", "wpml": waypoints.WPML_NS}
+    with zipfile.ZipFile(files[0]) as z:
+        assert sorted(z.namelist()) == ["wpmz/template.kml", "wpmz/waylines.wpml"]
+        template, waylines = (ET.fromstring(z.read(f"wpmz/{n}")) for n in ("template.kml", "waylines.wpml"))
+    folder = waylines.find("kml:Document/kml:Folder", ns)
+    assert folder.findtext("wpml:executeHeightMode", namespaces=ns) == "relativeToStartPoint"
+    marks = folder.findall("kml:Placemark", ns)
+    wps = [w for w in waypoints.waypoints(plan) if w["kind"] in ("view", "transit")]
+    assert len(marks) == len(wps) == len(template.findall("kml:Document/kml:Folder/kml:Placemark", ns))
+    assert [int(m.findtext("wpml:index", namespaces=ns)) for m in marks] == list(range(len(marks)))
+    # heights above the take-off point, which stands on the ground (height 0 along +y here)
+    heights = [float(m.findtext("wpml:executeHeight", namespaces=ns)) for m in marks]
+    assert heights == pytest.approx([w["position"][1] for w in wps], abs=0.01)
+    lon, lat = (float(x) for x in marks[0].findtext("kml:Point/kml:coordinates", namespaces=ns).split(","))
+    assert abs(lat - 47.0) < 0.01 and abs(lon - 8.0) < 0.01  # longitude first, as KML has it
+    photos = waylines.findall(".//wpml:action[wpml:actionActuatorFunc='takePhoto']", ns)
+    pitches = [float(e.text) for e in waylines.iter(f"{{{waypoints.WPML_NS}}}gimbalPitchRotateAngle")]
+    assert len(photos) == len(pitches) == plan["n_views"] and all(-90 <= p <= 30 for p in pitches)
+    free = pipeline.run(spec.replace(ground=None, cameras="sphere:30", tour_start=None, tour=True)).to_dict()
+    with pytest.raises(InvalidInputError, match="DJI"):
+        waypoints.write(free, "wpml", tmp_path / "free.kmz", origin=(47.0, 8.0, 400.0))

@@ -19,13 +19,13 @@ import numpy as np
 
 from .errors import InvalidInputError
 
-FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "litchi", "gltf", "transforms")
-GEO_FORMATS = ("kml", "mavlink", "qgc", "litchi")
+FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "litchi", "wpml", "gltf", "transforms")
+GEO_FORMATS = ("kml", "mavlink", "qgc", "litchi", "wpml")
 #: The command-line options of :func:`write`, flag -> argparse keywords: one table for ``viewplan
 #: export`` and ``viewplan-client export`` (read by :func:`write_with_options`).
 OPTIONS = {
     "--format": {"required": True, "choices": FORMATS},
-    "--out": {"required": True, "help": "output file (mavlink: one file per flight)"},
+    "--out": {"required": True, "help": "output file (mavlink, qgc, litchi, wpml: one file per flight)"},
     "--origin": {"default": None, "help": "lat,lon,alt of the mesh origin (degrees, degrees, metres AMSL); "
                  "required by kml and mavlink"},
     "--axes": {"default": None, "help": "where the mesh's x, y, z point: one each of E/W, N/S, U/D "
@@ -190,7 +190,7 @@ def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     return {"csv": _csv, "json": _json, "kml": _kml, "mavlink": _mavlink, "qgc": _qgc, "litchi": _litchi,
-            "gltf": _gltf, "transforms": _transforms}[fmt](
+            "wpml": _wpml, "gltf": _gltf, "transforms": _transforms}[fmt](
         plan, wps, geo, out, axes=axes, unit_m=unit_m, mesh=mesh)
 
 
@@ -218,7 +218,7 @@ LITCHI_COLUMNS = ("latitude", "longitude", "altitude(m)", "heading(deg)", "curve
                   "altitudemode", "speed(m/s)", "poi_latitude", "poi_longitude", "poi_altitude(m)",
                   "poi_altitudemode", "photo_timeinterval", "photo_distinterval")
 LITCHI_TAKE_PHOTO, LITCHI_NO_ACTION = 1, -1
-#: The pitch range Litchi accepts for a gimbal (degrees).
+#: The pitch range Litchi and DJI's gimbals accept (degrees).
 LITCHI_PITCH = (-90.0, 30.0)
 
 
@@ -229,11 +229,7 @@ def _litchi(plan, wps, geo, out, **_) -> list[Path]:
     files = []
     for k, idx in _flights(wps):
         home = geo[idx[0]]
-        pitch = [wps[i]["pitch_deg"] for i in idx if wps[i]["kind"] == "view"]
-        if pitch and not (LITCHI_PITCH[0] <= min(pitch) and max(pitch) <= LITCHI_PITCH[1]):
-            raise InvalidInputError(f"flight {k}: a view's gimbal pitch ({min(pitch):.1f}..{max(pitch):.1f} degrees) "
-                                    "is outside Litchi's -90..30; plan with a ground (its gimbal limits "
-                                    "default to that range)", "format")
+        _check_gimbal(wps, idx, k, "Litchi")
         path = _flight_path(out, k)
         with open(path, "w", newline="") as fh:
             w = csv.writer(fh)
@@ -247,6 +243,101 @@ def _litchi(plan, wps, geo, out, **_) -> list[Path]:
                 w.writerow([f"{geo[i, 0]:.9f}", f"{geo[i, 1]:.9f}", f"{geo[i, 2] - home[2]:.3f}",
                             f"{p['heading_deg']:.2f}", 0, 0, 2, f"{p['pitch_deg']:.2f}", *actions, 0,
                             f"{SPEED_MS:g}", 0, 0, 0, 0, -1, -1])
+        files.append(path)
+    return files
+
+
+def _check_gimbal(wps, idx, k: int, app: str) -> None:
+    pitch = [wps[i]["pitch_deg"] for i in idx if wps[i]["kind"] == "view"]
+    if pitch and not (LITCHI_PITCH[0] <= min(pitch) and max(pitch) <= LITCHI_PITCH[1]):
+        raise InvalidInputError(f"flight {k}: a view's gimbal pitch ({min(pitch):.1f}..{max(pitch):.1f} degrees) "
+                                f"is outside {app}'s -90..30; plan with a ground (its gimbal limits "
+                                "default to that range)", "format")
+
+
+#: DJI's WPML (KMZ) namespace, and the aircraft a mission names (droneEnumValue, droneSubEnumValue):
+#: 77, 0 is the Mavic 3 Enterprise; DJI Pilot 2 asks to change it when another aircraft opens it.
+WPML_NS, WPML_DRONE = "http://www.dji.com/wpmz/1.0.2", (77, 0)
+
+
+def _wpml(plan, wps, geo, out, **_) -> list[Path]:
+    """DJI WPML missions (KMZ: ``wpmz/template.kml`` and ``wpmz/waylines.wpml``), one per flight:
+    the view and transit waypoints (the aircraft takes off and returns home itself) at their height
+    above the take-off point (``relativeToStartPoint``), straight legs stopping at each waypoint, its
+    heading, and at each view a gimbal pitch and one photo."""
+    import time
+    import zipfile
+
+    files = []
+    for k, idx in _flights(wps):
+        _check_gimbal(wps, idx, k, "DJI's gimbals")
+        home = geo[idx[0]]
+        points = [i for i in idx if wps[i]["kind"] in ("view", "transit")]
+        placemarks = []
+        for n, i in enumerate(points):
+            p = wps[i]
+            heading = (p["heading_deg"] + 180.0) % 360.0 - 180.0
+            actions = ""
+            if p["kind"] == "view":
+                actions = (
+                    f"<wpml:actionGroup><wpml:actionGroupId>{n}</wpml:actionGroupId>"
+                    f"<wpml:actionGroupStartIndex>{n}</wpml:actionGroupStartIndex>"
+                    f"<wpml:actionGroupEndIndex>{n}</wpml:actionGroupEndIndex>"
+                    "<wpml:actionGroupMode>sequence</wpml:actionGroupMode>"
+                    "<wpml:actionTrigger><wpml:actionTriggerType>reachPoint</wpml:actionTriggerType></wpml:actionTrigger>"
+                    "<wpml:action><wpml:actionId>0</wpml:actionId><wpml:actionActuatorFunc>gimbalRotate"
+                    "</wpml:actionActuatorFunc><wpml:actionActuatorFuncParam>"
+                    "<wpml:gimbalHeadingYawBase>aircraft</wpml:gimbalHeadingYawBase>"
+                    "<wpml:gimbalRotateMode>absoluteAngle</wpml:gimbalRotateMode>"
+                    f"<wpml:gimbalPitchRotateEnable>1</wpml:gimbalPitchRotateEnable>"
+                    f"<wpml:gimbalPitchRotateAngle>{p['pitch_deg']:.2f}</wpml:gimbalPitchRotateAngle>"
+                    "<wpml:gimbalRollRotateEnable>0</wpml:gimbalRollRotateEnable><wpml:gimbalRollRotateAngle>0"
+                    "</wpml:gimbalRollRotateAngle><wpml:gimbalYawRotateEnable>0</wpml:gimbalYawRotateEnable>"
+                    "<wpml:gimbalYawRotateAngle>0</wpml:gimbalYawRotateAngle><wpml:gimbalRotateTimeEnable>0"
+                    "</wpml:gimbalRotateTimeEnable><wpml:gimbalRotateTime>0</wpml:gimbalRotateTime>"
+                    "<wpml:payloadPositionIndex>0</wpml:payloadPositionIndex></wpml:actionActuatorFuncParam>"
+                    "</wpml:action><wpml:action><wpml:actionId>1</wpml:actionId><wpml:actionActuatorFunc>takePhoto"
+                    "</wpml:actionActuatorFunc><wpml:actionActuatorFuncParam><wpml:payloadPositionIndex>0"
+                    f"</wpml:payloadPositionIndex><wpml:fileSuffix>view{p['view']}</wpml:fileSuffix>"
+                    "</wpml:actionActuatorFuncParam></wpml:action></wpml:actionGroup>")
+            placemarks.append(
+                f"<Placemark><Point><coordinates>{geo[i, 1]:.9f},{geo[i, 0]:.9f}</coordinates></Point>"
+                f"<wpml:index>{n}</wpml:index><wpml:executeHeight>{geo[i, 2] - home[2]:.3f}</wpml:executeHeight>"
+                f"<wpml:waypointSpeed>{SPEED_MS:g}</wpml:waypointSpeed>"
+                "<wpml:waypointHeadingParam><wpml:waypointHeadingMode>smoothTransition</wpml:waypointHeadingMode>"
+                f"<wpml:waypointHeadingAngle>{heading:.2f}</wpml:waypointHeadingAngle>"
+                "<wpml:waypointHeadingAngleEnable>1</wpml:waypointHeadingAngleEnable>"
+                "<wpml:waypointHeadingPathMode>followBadArc</wpml:waypointHeadingPathMode></wpml:waypointHeadingParam>"
+                "<wpml:waypointTurnParam><wpml:waypointTurnMode>toPointAndStopWithDiscontinuityCurvature"
+                "</wpml:waypointTurnMode><wpml:waypointTurnDampingDist>0</wpml:waypointTurnDampingDist>"
+                f"</wpml:waypointTurnParam><wpml:useStraightLine>1</wpml:useStraightLine>{actions}</Placemark>")
+        config = ("<wpml:missionConfig><wpml:flyToWaylineMode>safely</wpml:flyToWaylineMode>"
+                  "<wpml:finishAction>goHome</wpml:finishAction><wpml:exitOnRCLost>executeLostAction"
+                  "</wpml:exitOnRCLost><wpml:executeRCLostAction>goBack</wpml:executeRCLostAction>"
+                  f"<wpml:takeOffSecurityHeight>{max(2.0, min(p[2] - home[2] for p in geo[points])):.1f}"
+                  f"</wpml:takeOffSecurityHeight><wpml:globalTransitionalSpeed>{SPEED_MS:g}"
+                  "</wpml:globalTransitionalSpeed><wpml:droneInfo>"
+                  f"<wpml:droneEnumValue>{WPML_DRONE[0]}</wpml:droneEnumValue>"
+                  f"<wpml:droneSubEnumValue>{WPML_DRONE[1]}</wpml:droneSubEnumValue></wpml:droneInfo>"
+                  "</wpml:missionConfig>")
+        head = ('<?xml version="1.0" encoding="UTF-8"?>\n'
+                f'<kml xmlns="http://www.opengis.net/kml/2.2" xmlns:wpml="{WPML_NS}">')
+        stamp = int(time.time() * 1000)
+        template = (f"{head}<Document><wpml:author>viewplan</wpml:author><wpml:createTime>{stamp}</wpml:createTime>"
+                    f"<wpml:updateTime>{stamp}</wpml:updateTime>{config}<Folder>"
+                    "<wpml:templateType>waypoint</wpml:templateType><wpml:templateId>0</wpml:templateId>"
+                    "<wpml:waylineCoordinateSysParam><wpml:coordinateMode>WGS84</wpml:coordinateMode>"
+                    "<wpml:heightMode>relativeToStartPoint</wpml:heightMode></wpml:waylineCoordinateSysParam>"
+                    f"<wpml:autoFlightSpeed>{SPEED_MS:g}</wpml:autoFlightSpeed>{''.join(placemarks)}</Folder>"
+                    "</Document></kml>\n")
+        waylines = (f"{head}<Document>{config}<Folder><wpml:templateId>0</wpml:templateId>"
+                    "<wpml:executeHeightMode>relativeToStartPoint</wpml:executeHeightMode>"
+                    f"<wpml:waylineId>0</wpml:waylineId><wpml:autoFlightSpeed>{SPEED_MS:g}</wpml:autoFlightSpeed>"
+                    f"{''.join(placemarks)}</Folder></Document></kml>\n")
+        path = _flight_path(out, k)
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("wpmz/template.kml", template)
+            z.writestr("wpmz/waylines.wpml", waylines)
         files.append(path)
     return files
 
