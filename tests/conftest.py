@@ -20,14 +20,28 @@ def compiled_kernels(tmp_path_factory):
     """The numba kernels of the planners and of the surface rule compiled into numba's on-disk cache
     (or loaded from it) before a test that keeps a time limit, in this process or a server's job
     processes, so that no verdict depends on compile time: a fresh clone compiles for ~30 s."""
+    import numpy as np
+
     from viewplan import methods, pipeline
     from viewplan.mesh import builtin
+    from viewplan.planners import branch, local
     from viewplan.spec import JobSpec
 
     from .helpers import random_instance
 
     inst = random_instance(0, views=11)
+    stop = np.zeros(1, dtype=np.int64)
     for rcc in (1.0, 0.9):
+        # every component by itself: best may prove a plan before some of them run
+        plans = [methods.plan(inst, m, rcc) for m in ("greedy", "alternating", "textbook-greedy", "exact")]
+        views = plans[0].views
+        problem = branch.prepare(inst, stop)
+        for k in range(1, len(views) + 1):
+            branch.search(problem, k, rcc, float("inf"))
+        local.beam(inst, rcc, 8, float("inf"))
+        local.multistart(inst, rcc, float("inf"))
+        local.two_for_one(inst, views, rcc, float("inf"))
+        local.cover_with_fewer(inst, problem, views, rcc, float("inf"), stop)
         methods.plan(inst, "best", rcc, time_limit=600)
     pipeline.run(JobSpec(mesh=builtin("sphere"), cameras="sphere:6", width=32, height=24, jobs=1,
                          cache_dir=str(tmp_path_factory.mktemp("warm"))))
