@@ -217,15 +217,19 @@ def test_the_service_plans_in_the_scene_frame_of_the_uploaded_file(tmp_path):
     assert all(p["position"][1] >= 0.5 - 1e-9 for p in result["view_poses"])
 
 
+def tower_mission(tmp_path) -> tuple[JobSpec, dict]:
+    """A tour of orbit views over the tower, which stands on the ground at height 0 along +y."""
+    spec = JobSpec(mesh=str(tower_file(tmp_path)), cameras="orbit:2x8", width=48, height=36, ground="auto",
+                   rcc=0.95, tour_start=(4.0, 0.0, 0.0), cache_dir=str(tmp_path / "cache"))
+    return spec, pipeline.run(spec).to_dict()
+
+
 def test_a_litchi_mission_flies_the_views_above_the_take_off_point(tmp_path):
     import csv
 
     from viewplan import waypoints
 
-    path = tower_file(tmp_path)
-    spec = JobSpec(mesh=str(path), cameras="orbit:2x8", width=48, height=36, ground="auto", rcc=0.95,
-                   tour_start=(4.0, 0.0, 0.0), cache_dir=str(tmp_path / "cache"))
-    plan = pipeline.run(spec).to_dict()
+    spec, plan = tower_mission(tmp_path)
     files = waypoints.write(plan, "litchi", tmp_path / "mission.csv", origin=(47.0, 8.0, 400.0))
     rows = list(csv.reader(open(files[0])))
     header = rows[0]
@@ -282,10 +286,7 @@ def test_a_dji_wpml_mission_holds_the_views_above_the_take_off_point(tmp_path):
 
     from viewplan import waypoints
 
-    path = tower_file(tmp_path)
-    spec = JobSpec(mesh=str(path), cameras="orbit:2x8", width=48, height=36, ground="auto", rcc=0.95,
-                   tour_start=(4.0, 0.0, 0.0), cache_dir=str(tmp_path / "cache"))
-    plan = pipeline.run(spec).to_dict()
+    spec, plan = tower_mission(tmp_path)
     files = waypoints.write(plan, "wpml", tmp_path / "mission.kmz", origin=(47.0, 8.0, 400.0))
     ns = {"kml": "http://www.opengis.net/kml/2.2", "wpml": waypoints.WPML_NS}
     with zipfile.ZipFile(files[0]) as z:
