@@ -8,15 +8,19 @@ import struct
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
+from pymavlink import mavutil, mavwp
 
 from viewplan import cameras as vc
 from viewplan import tour as vt
 from viewplan import waypoints
 from viewplan.errors import InvalidInputError
+
+ROOT = Path(__file__).resolve().parents[1]
 
 UNIT = vt.Sphere(np.zeros(3), 1.0)
 
@@ -298,6 +302,10 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
         home_alt = float(items[0][10])
         nav = [it for it in items if int(it[3]) == waypoints.NAV_WAYPOINT][1:]
         assert all(abs(float(it[10])) < abs(home_alt) for it in nav) and home_alt > 300
+        loader = mavwp.MAVWPLoader()  # ArduPilot's own reader of the format
+        assert loader.load(str(path)) == len(items)
+        assert [loader.wp(n).command for n in range(len(items))] == cmds
+        assert loader.wp(len(items) - 1).command == mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
     assert sum(captured) == plan["n_views"]
 
 
@@ -346,8 +354,16 @@ def test_export_gltf_draws_the_tour_and_the_frusta(planned):
     wps = waypoints.waypoints(plan)
     assert segments == sum(a["flight"] == b["flight"] for a, b in itertools.pairwise(wps))
     assert sum(name.startswith("view ") for name in meshes) == plan["n_views"]
-    for path in (out, tmp / "out.glb"):  # both open in a third-party reader
+    for path in (out, tmp / "out.glb"):  # both open in a third-party reader, and pass Khronos's validator
         assert len(trimesh.load(path).geometry) == len(meshes)
+        script = ("const v = require('gltf-validator'); const fs = require('fs');"
+                  "v.validateBytes(new Uint8Array(fs.readFileSync(process.argv[1])))"
+                  ".then(r => console.log(JSON.stringify(r.issues)));")
+        r = subprocess.run(["node", "-e", script, str(path)], cwd=ROOT / "viewer", capture_output=True, text=True,
+                           timeout=60)
+        assert r.returncode == 0, r.stderr
+        issues = json.loads(r.stdout)
+        assert issues["numErrors"] == 0, issues["messages"][:5]
 
 
 def waypoints_per_flight(t) -> dict[int, int]:
