@@ -58,9 +58,21 @@ class RayExecutor:
         self._ray = ray
 
     def map(self, fn, args_list):
+        """Run ``fn(*args)`` for each of ``args_list`` as tasks; yields ``(index, result)`` as they end.
+        An argument object shared by several tasks (a mesh, the cameras) goes into the object store
+        once, so each node fetches it once rather than with every task."""
         ray = self._ray
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(fn)
-        pending = {task.remote(*args): k for k, args in enumerate(args_list)}
+        stored: dict[int, object] = {}
+
+        def shared(arg):
+            if isinstance(arg, int | float | str | bool | None):
+                return arg
+            if id(arg) not in stored:
+                stored[id(arg)] = ray.put(arg)
+            return stored[id(arg)]
+
+        pending = {task.remote(*map(shared, args)): k for k, args in enumerate(args_list)}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
