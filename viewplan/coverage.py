@@ -137,11 +137,14 @@ class Instance:
         """|U|: the faces some candidate sees (never a degenerate one)."""
         return int(self.coverable.sum())
 
-    @cached_property
-    def seen_csc(self) -> sp.csc_matrix:
-        m = self.seen.tocsc()
-        m.sort_indices()
-        return m
+    def coverable_views(self) -> sp.csr_matrix:
+        """(F_U, V) bool CSR: the candidates that see each coverable face, faces in mesh order and
+        candidates ascending (:attr:`face_views` without its empty rows)."""
+        faces = np.flatnonzero(self.coverable)
+        indptr, views = self.face_views
+        rows = np.append(indptr[faces], indptr[-1])  # the faces left out see nothing: no gap between rows
+        return sp.csr_matrix((np.ones(len(views), dtype=bool), views.astype(np.int32), rows),
+                             shape=(len(faces), self.n_views))
 
     @cached_property
     def view_index_dtype(self) -> type:

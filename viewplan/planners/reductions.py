@@ -46,8 +46,7 @@ def reduce(instance: Instance, rcc: float, deadline: float | None = None, k: int
     mesh = instance.mesh
     full_cover = rcc >= 1.0
     faces = np.flatnonzero(instance.coverable)
-    cols = instance.seen_csc[:, faces].T.tocsr()  # (F_U, V) views seeing each face
-    cols.sort_indices()
+    cols = instance.coverable_views()
     stats = {"faces": len(faces), "views": instance.n_views}
     rows, weights, inverse = merge_identical(cols, mesh.face_areas[faces])
     stats["distinct_rows"] = rows.shape[0]

@@ -51,7 +51,7 @@ def prepare(instance: Instance, stop: np.ndarray | None = None) -> Problem | Non
     """Merge faces seen by the same views, drop dominated views (neither changes the optimum at any
     RCC) and build the search's arrays; None when ``stop[0]`` was set meanwhile."""
     faces = np.flatnonzero(instance.coverable)
-    rows = instance.seen_csc[:, faces].T.tocsr()
+    rows = instance.coverable_views()
     rows, areas, _ = merge_identical(rows, instance.mesh.face_areas[faces])
     w = np.maximum(1, np.floor(areas * (2.0**52 / areas.sum()))).astype(np.int64)  # a sliver still counts
     views = np.arange(instance.n_views)
