@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._kernels import row_sums
 from ..coverage import Instance
+from .prune import view_counts
 from .record import RCC_TOLERANCE
 
 
@@ -31,13 +33,10 @@ def counting(instance: Instance, rcc: float) -> int:
     m = instance.seen
     indptr, views = instance.face_views
     sole = np.unique(views[indptr[:-1][instance.face_view_counts == 1]]).astype(np.int64)
-    left = instance.coverable.copy()
-    left[m[sole].indices] = False
+    left = instance.coverable & (view_counts(instance, sole) == 0)
     n_left = int(left.sum())
     if n_left == 0:
         return max(1, len(sole), by_area)
-    hits = np.zeros(m.nnz + 1, dtype=np.int32 if m.nnz < np.iinfo(np.int32).max else np.int64)
-    np.cumsum(left[m.indices], out=hits[1:])
-    sizes = hits[m.indptr[1:]] - hits[m.indptr[:-1]]
+    sizes = row_sums(m.indptr, m.indices, left.astype(np.float64))  # each candidate's faces of those left
     sizes[sole] = 0
     return max(1, by_area, len(sole) + fewest_reaching(sizes, n_left))
