@@ -18,15 +18,13 @@ def policy_value(agent, s: tuple) -> float:
     return max(agent.q(s, a) for a in range(len(agent.config.lambdas)))
 
 
-def value_scatter(agent, max_starts: int | None = None) -> dict:
-    """The states the greedy policy visits from every start (or ``max_starts`` evenly spread ones):
-    ``estimated`` (n,) values, ``actual`` (n,) returns, ``initial`` (n,) bool (one-view states, the
-    starts), and the ``chosen`` start (highest estimated value, the paper's) and the ``best`` starts
-    (shortest rollouts) as (actual, estimated) pairs. The actual return of a state k transitions
-    from the end is -(k + 1): -1 per view added, and the terminal target -1 of the algorithm boxes."""
+def value_scatter(agent) -> dict:
+    """The states the greedy policy visits from every start: ``estimated`` (n,) values, ``actual``
+    (n,) returns, ``initial`` (n,) bool (one-view states, the starts), and the ``chosen`` start
+    (highest estimated value, the paper's) and the ``best`` starts (shortest rollouts) as
+    (actual, estimated) pairs. The actual return of a state k transitions from the end is -(k + 1):
+    -1 per view added, and the terminal target -1 of the algorithm boxes."""
     starts = np.unique(agent.env.starts)
-    if max_starts is not None and len(starts) > max_starts:
-        starts = starts[np.linspace(0, len(starts) - 1, max_starts).astype(int)]
     seen: dict[tuple, float] = {}
     lengths = {}
     for c in starts:
@@ -55,18 +53,16 @@ def _bars(ax, actual, estimated, offset: float, colour: str, label: str) -> None
         ax.plot(x, e.mean(), "o", color=colour, ms=4, label=label if i == 0 else None)
 
 
-def write_value_scatter(agents, path, title: str = "") -> Path:
-    """Fig. 6 as the paper draws it, one panel per agent (``agents``: name -> trained agent, or one
-    agent): for each actual return, the mean, standard deviation and range of the estimated values
-    of the states with that return, the initial (one-view) states apart, the start the policy chose
+def write_value_scatter(agents: dict, path, title: str = "") -> Path:
+    """Fig. 6 as the paper draws it, one panel per agent (``agents``: name -> trained agent): for
+    each actual return, the mean, standard deviation and range of the estimated values of the
+    states with that return, the initial (one-view) states apart, the start the policy chose
     (highest estimate) and the best starts (shortest rollouts) marked, every start rolled out."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    if not isinstance(agents, dict):
-        agents = {agents.name: agents}
     fig, axes = plt.subplots(1, len(agents), figsize=(5.2 * len(agents), 5), squeeze=False)
     for ax, (name, agent) in zip(axes[0], agents.items(), strict=True):
         d = value_scatter(agent)
