@@ -143,14 +143,14 @@ def run(args) -> int:
         from . import visibility as vv
 
         inst = pipeline.instance_of(vv.load(vis_path))
+        bound = {rcc: counting(inst, rcc) for rcc in (0.99, 1.0)}
+        del inst  # the steps below are measured apart: this process holds no matrix meanwhile
         for rcc in (0.99, 1.0):
             step(f"greedy rcc {rcc:g}", cli + ["plan", str(vis_path), "--method", "greedy", "--rcc", str(rcc),
-                                                "--json"], lambda out, rcc=rcc: _plan_row(out, counting(inst, rcc)))
+                                                "--json"], lambda out, rcc=rcc: _plan_row(out, bound[rcc]))
         step(f"best rcc 0.99 {args.time_limit:g} s", cli + ["plan", str(vis_path), "--method", "best", "--rcc", "0.99",
                                                        "--time-limit", str(args.time_limit), "--json"],
-             lambda out: _plan_row(out, counting(inst, 0.99)))
-        if args.out:
-            Path(args.out).write_text(json.dumps(results, indent=1))
+             lambda out: _plan_row(out, bound[0.99]))
     return 0
 
 
@@ -165,7 +165,8 @@ def _plan_row(out: str, counting_bound: int) -> dict:
 
 
 def _write_ply(mesh, path: Path) -> None:
-    """A binary little-endian PLY, written straight from the arrays."""
+    """A binary little-endian PLY of float64 vertices, written straight from the arrays (trimesh writes
+    float32, which would move the generated vertices)."""
     header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(mesh.vertices)}\n"
               "property float64 x\nproperty float64 y\nproperty float64 z\n"
               f"element face {mesh.n_faces}\nproperty list uint8 int32 vertex_indices\nend_header\n")
