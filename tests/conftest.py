@@ -24,6 +24,7 @@ def compiled_kernels(tmp_path_factory):
 
     from viewplan import methods, pipeline
     from viewplan.mesh import builtin
+    from viewplan.pairs import pairs
     from viewplan.planners import branch, local
     from viewplan.spec import JobSpec
 
@@ -43,5 +44,7 @@ def compiled_kernels(tmp_path_factory):
         local.two_for_one(inst, views, rcc, float("inf"))
         local.cover_with_fewer(inst, problem, views, rcc, float("inf"), stop)
         methods.plan(inst, "best", rcc, time_limit=600)
+        tri = pairs(inst, np.random.default_rng(0).normal(size=(inst.n_views, 3)) * 3, (20.0, 70.0))
+        methods.plan(inst, "best", rcc, time_limit=600, views_per_face=2, pairs=tri)
     pipeline.run(JobSpec(mesh=builtin("sphere"), cameras="sphere:6", width=32, height=24, jobs=1,
                          cache_dir=str(tmp_path_factory.mktemp("warm"))))

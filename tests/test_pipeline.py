@@ -166,7 +166,7 @@ LAYERS = [
      "viewplan.clearance"),
     ("viewplan.cameras", "viewplan.scene", "viewplan.shapes"),
     ("viewplan.spec", "viewplan.coverage", "viewplan.render"),
-    ("viewplan.visibility", "viewplan.planners", "viewplan.rl"),
+    ("viewplan.visibility", "viewplan.pairs", "viewplan.planners", "viewplan.rl"),
     ("viewplan.methods", "viewplan.report.pictures", "viewplan.viewer"),
     ("viewplan.pipeline",),
     ("viewplan.batch", "viewplan.report", "viewplan.bench", "viewplan.bench_scale", "viewplan.cli", "viewplan"),

@@ -239,10 +239,17 @@ def test_export_csv_and_json_carry_every_waypoint_in_order(planned):
     r, out = run_export(tmp, "csv", "--origin", "47.0,8.0,400")
     assert r.returncode == 0, r.stderr
     rows = list(csv.DictReader(out.open()))
-    assert len(rows) == len(wps) and list(rows[0])[:12] == list(waypoints.CSV_COLUMNS) and "lat" in rows[0]
+    assert len(rows) == len(wps) and list(rows[0])[:13] == list(waypoints.CSV_COLUMNS)
+    assert "lat" in rows[0]
     view_rows = [int(x["view"]) for x in rows if x["kind"] == "view"]
     assert view_rows == plan["order"]
     assert [float(rows[0][k]) for k in "xyz"] == plan["tour_start"]
+    start_z = {}  # ENU (the default axes here): metres above each flight's take-off point, 2 m per unit
+    r, out = run_export(tmp, "csv", "--unit", "2")
+    for row in csv.DictReader(out.open()):
+        z = start_z.setdefault(row["flight"], float(row["z"]))
+        assert float(row["height_m"]) == pytest.approx(2 * (float(row["z"]) - z), abs=1e-3)
+    assert len(start_z) == len(plan["flights"]) and any(float(x) != 0 for x in start_z.values())
     r, out = run_export(tmp, "json")
     doc = json.loads(out.read_text())
     assert [w["view"] for w in doc["waypoints"] if w["kind"] == "view"] == plan["order"]

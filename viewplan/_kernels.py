@@ -308,3 +308,58 @@ def nonminimal_rows(indptr, indices, bits, order, key, start, stop, head, nxt, o
         else:
             nxt[r] = head[key[r]]
             head[key[r]] = r
+
+
+@njit(cache=True)
+def _in_range(dirs, a, b, cos_max, cos_min):
+    c = dirs[a, 0] * dirs[b, 0] + dirs[a, 1] * dirs[b, 1] + dirs[a, 2] * dirs[b, 2]
+    return cos_max <= c <= cos_min
+
+
+@njit(cache=True)
+def pairable_entries(indptr, dirs, cos_max, cos_min, out):
+    """Marks ``out`` (nnz,) bool where a face's candidate (one entry of its view list) has a partner
+    in that list whose angle at the face lies in range: unit directions ``dirs`` (nnz, 3), the
+    range as cosines (of the largest and of the smallest angle)."""
+    for f in range(len(indptr) - 1):
+        for a in range(indptr[f], indptr[f + 1]):
+            for b in range(a + 1, indptr[f + 1]):
+                if _in_range(dirs, a, b, cos_max, cos_min):
+                    out[a] = True
+                    out[b] = True
+
+
+@njit(cache=True)
+def add_paired_view(view, row, indptr, views, dirs, cos_max, cos_min, counts, partnered, paired):
+    """Adds ``view`` (its faces ``row``) to a cover state: ``counts`` (F,) views per face, ``paired``
+    (F,) whether two selected views triangulate the face, ``partnered`` (nnz,) whether a face's
+    candidate has a selected partner in range (then selecting it pairs the face)."""
+    for f in row:
+        counts[f] += 1
+        lo, hi = indptr[f], indptr[f + 1]
+        p = lo + np.searchsorted(views[lo:hi], view)
+        if partnered[p]:
+            paired[f] = True
+        for q in range(lo, hi):
+            if q != p and _in_range(dirs, p, q, cos_max, cos_min):
+                partnered[q] = True
+
+
+@njit(cache=True)
+def pairs_in_range(indptr, dirs, cos_max, cos_min):
+    """(P,) int64 ``a`` and (P,) ``b`` (a < b): the entries of each pair of a face's candidates whose
+    angle at the face lies in range, face by face."""
+    n = 0
+    for f in range(len(indptr) - 1):
+        for a in range(indptr[f], indptr[f + 1]):
+            for b in range(a + 1, indptr[f + 1]):
+                n += _in_range(dirs, a, b, cos_max, cos_min)
+    out_a, out_b = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    n = 0
+    for f in range(len(indptr) - 1):
+        for a in range(indptr[f], indptr[f + 1]):
+            for b in range(a + 1, indptr[f + 1]):
+                if _in_range(dirs, a, b, cos_max, cos_min):
+                    out_a[n], out_b[n] = a, b
+                    n += 1
+    return out_a, out_b

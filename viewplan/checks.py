@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 import numbers
 
+from .errors import InvalidInputError
+
 
 def is_int(x) -> bool:
     return type(x) is int or (isinstance(x, numbers.Integral) and not isinstance(x, bool))  # fast path first
@@ -17,3 +19,15 @@ def is_real(x) -> bool:
 
 def is_finite(x) -> bool:
     return is_real(x) and math.isfinite(x)
+
+
+def check_triangulation_angle(value) -> tuple[float, float]:
+    """``(min, max)`` degrees with 0 <= min < max <= 180, as floats; raises
+    :class:`viewplan.errors.InvalidInputError` naming ``triangulation_angle``."""
+    try:
+        lo, hi = (float(x) for x in value)
+    except (TypeError, ValueError):
+        lo = hi = math.nan
+    if not (0 <= lo < hi <= 180):
+        raise InvalidInputError("must be MIN,MAX degrees with 0 <= MIN < MAX <= 180", "triangulation_angle")
+    return lo, hi

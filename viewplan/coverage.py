@@ -58,10 +58,14 @@ def relative(instance: Instance, covered_area: float, n_covered: int) -> float:
     """A(X) / A(U) for a cover of ``n_covered`` coverable faces and area ``covered_area``: exactly 1.0
     when every coverable face is covered and below 1 whenever one is not, however the areas round
     (a sliver face of a million-face mesh is less than float64's rounding of their sum)."""
-    if n_covered >= instance.n_coverable:
+    return relative_to(instance.coverable_area, instance.n_coverable, covered_area, n_covered)
+
+
+def relative_to(total_area: float, n_total: int, covered_area: float, n_covered: int) -> float:
+    """:func:`relative` of a cover of ``n_covered`` of ``n_total`` faces of area ``total_area``."""
+    if n_covered >= n_total:
         return 1.0
-    total = instance.coverable_area
-    return min(covered_area / total, BELOW_ONE) if total > 0 else BELOW_ONE
+    return min(covered_area / total_area, BELOW_ONE) if total_area > 0 else BELOW_ONE
 
 
 def boundary_length(mesh: Mesh, covered: np.ndarray) -> float:

@@ -12,6 +12,7 @@ import time
 from . import planners, registry
 from .coverage import Instance
 from .errors import InvalidInputError
+from .pairs import Pairs
 from .planners import exact
 from .planners.bounds import counting
 from .planners.record import Plan
@@ -21,19 +22,22 @@ __all__ = ["plan", "run"]
 
 def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limit: float = registry.TIME_LIMIT_S,
          prune_views: bool = False, beam_width: int = registry.BEAM_WIDTH, progress=None, views_per_face: int = 1,
-         **agent_options) -> Plan:
+         pairs: Pairs | None = None, **agent_options) -> Plan:
     """Plan with any method of :data:`viewplan.registry.METHODS`, checking the arguments first;
-    ``agent_options`` go to :func:`viewplan.rl.planning.plan_with_agent` (episodes, seed, model,
-    start, callback, ...)."""
+    ``pairs`` (:func:`viewplan.pairs.pairs`, with ``views_per_face`` >= 2) asks two of each face's
+    views to triangulate it; ``agent_options`` go to :func:`viewplan.rl.planning.plan_with_agent`
+    (episodes, seed, model, start, callback, ...)."""
     m, _ = registry.parse(method)
     rcc = registry.check_rcc(rcc)
     registry.check_views_per_face(m, views_per_face)
+    if pairs is not None and views_per_face < 2:
+        raise InvalidInputError("needs views_per_face of 2 or more (a pair of views per face)", "triangulation_angle")
     return run(instance, m, method, rcc, time_limit, prune_views, beam_width, progress, views_per_face,
-               **agent_options)
+               pairs, **agent_options)
 
 
 def run(instance: Instance, m: registry.Method, method: str, rcc: float, time_limit: float, prune_views: bool,
-        beam_width: int, progress, views_per_face: int, **agent_options) -> Plan:
+        beam_width: int, progress, views_per_face: int, pairs: Pairs | None = None, **agent_options) -> Plan:
     """:func:`plan` with checked arguments (a :class:`viewplan.spec.JobSpec` checked them): ``m`` is
     the registry entry of the full method string ``method``."""
     if instance.coverable_area <= 0:
@@ -42,7 +46,7 @@ def run(instance: Instance, m: registry.Method, method: str, rcc: float, time_li
     if views_per_face > 1:
         from .planners.multiview import plan_k
 
-        out = plan_k(instance, m.name, rcc, views_per_face, time_limit)
+        out = plan_k(instance, m.name, rcc, views_per_face, time_limit, pairs)
         out.seconds = time.perf_counter() - start
         return out
     if m.kind == "best":

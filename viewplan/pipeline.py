@@ -213,8 +213,13 @@ def plan(spec: JobSpec, vis: vv.Visibility, progress: Progress | None = None,
             options["checkpoint"] = checkpoint
     emit({"stage": "planning", "episode": 0, "total": total, "current_views": 0, "best_views": 0})
     progress_of_best = emit if method.kind == "best" else None
+    pairs = None
+    if spec.triangulation_angle is not None:
+        from .pairs import pairs as triangulation
+
+        pairs = triangulation(inst, vis.cameras.position, spec.triangulation_angle)
     p = methods.run(inst, method, spec.method, spec.rcc, spec.time_limit, spec.prune, spec.beam_width,
-                    progress_of_best, spec.views_per_face, **options)
+                    progress_of_best, spec.views_per_face, pairs, **options)
     p.mesh_hash, p.camera_hash = vis.mesh.hash, vis.cameras.hash
     return Result(spec, vis, p, keep.get("agent"), tour(spec, vis, p) if spec.wants_tour else None)
 

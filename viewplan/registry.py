@@ -45,16 +45,16 @@ class Method:
 
 
 METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("greedy", "heuristic", "NBV with λ = 0 (Alg. 1): the most new area each step", ("views_per_face",),
-           multiview=True),
+    Method("greedy", "heuristic", "NBV with λ = 0 (Alg. 1): the most new area each step",
+           ("views_per_face", "triangulation_angle"), multiview=True),
     Method("alternating", "heuristic", "NBV with λ alternating 0, 1, 0, ... (the paper's baseline)"),
     Method("lambda-greedy", "heuristic", "NBV with one fixed λ >= 0", argument="λ"),
     Method("textbook-greedy", "heuristic", "the most new area each step, no overlap rule"),
     Method("multistart-greedy", "heuristic", "greedy from every start view, the best of them"),
     Method("exact", "exact", "the fewest views: reductions, then a MILP; proven optimal or a bound",
-           ("time_limit", "views_per_face"), multiview=True),
+           ("time_limit", "views_per_face", "triangulation_angle"), multiview=True),
     Method("best", "best", "heuristics, a beam search over λ and a proof search at once; the best plan "
-           "with its bound", ("time_limit", "beam_width", "views_per_face"), multiview=True),
+           "with its bound", ("time_limit", "beam_width", "views_per_face", "triangulation_angle"), multiview=True),
     Method("sarsa", "agent", "SARSA(λ) choosing λ at each step (section 3.3)", AGENT_FIELDS),
     Method("watkins-q", "agent", "Watkins-Q(λ) choosing λ at each step (Alg. 2)", AGENT_FIELDS),
     Method("td", "agent", "TD(λ) on state values choosing λ at each step (Alg. 3)", AGENT_FIELDS),

@@ -22,7 +22,7 @@ from .cameras import (
     MAX_YFOV_DEG,
     MIN_YFOV_DEG,
 )
-from .checks import is_finite, is_int
+from .checks import check_triangulation_angle, is_finite, is_int
 from .errors import InvalidInputError
 from .optics import parse_camera
 from .rules import Settings
@@ -109,6 +109,10 @@ class JobSpec:
     #: A face counts once this many selected views see it (photogrammetry: 2); greedy, exact and
     #: best only. Faces seen by fewer candidates need all of them (the plan's trace counts them).
     views_per_face: int = _opt(1, "views each face needs (greedy, exact, best)")
+    #: With ``views_per_face`` >= 2, two of a face's views must meet at the face at an angle in this
+    #: range (photogrammetry: 5-15 degrees); faces no two candidates triangulate need their views alone.
+    triangulation_angle: tuple | None = _opt(None, "angle MIN,MAX between two of a face's views, at the face "
+                                             "(unset: any)", "degrees")
     #: ``best``: states kept per depth by its beam search over λ sequences.
     beam_width: int = _opt(registry.BEAM_WIDTH, "beam width of --method best's search over λ sequences")
     #: Order the selected views into a short tour (docs/flights.md); implied by ``tour_start`` and
@@ -173,6 +177,11 @@ class JobSpec:
             raise InvalidInputError(f"must be an integer in [1, 64], got {self.views_per_face!r}", "views_per_face")
         if not self.visibility_only:
             registry.check_views_per_face(method, self.views_per_face)
+        if self.triangulation_angle is not None:
+            object.__setattr__(self, "triangulation_angle", check_triangulation_angle(self.triangulation_angle))
+            if not self.visibility_only and self.views_per_face < 2:
+                raise InvalidInputError("needs views_per_face of 2 or more (a pair of views per face)",
+                                        "triangulation_angle")
         if not (is_int(self.beam_width) and 1 <= self.beam_width <= 1024):
             raise InvalidInputError(f"must be an integer in [1, 1024], got {self.beam_width!r}", "beam_width")
         if not (is_int(self.seed) and 0 <= self.seed < 2**63):

@@ -182,6 +182,10 @@ def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_
                                 "origin (lat,lon,alt) and the meaning of its axes", "origin")
     axes = axes_of(plan, axes)
     wps = waypoints(plan, axes)
+    up = np.array([w["position"] for w in wps]) @ axes_matrix(axes)[2] * unit_m
+    first = {}
+    for w, u in zip(wps, up, strict=True):  # height above the flight's take-off point, as flight apps take it
+        w["height_m"] = float(u - first.setdefault(w["flight"], u))
     geo = None
     if origin is not None:
         lat_lon_alt = parse_origin(origin)
@@ -195,7 +199,7 @@ def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_
 
 
 CSV_COLUMNS = ("seq", "flight", "kind", "view", "x", "y", "z", "target_x", "target_y", "target_z", "heading_deg",
-               "pitch_deg")
+               "pitch_deg", "height_m")
 
 
 def _csv(plan, wps, geo, out, **_) -> list[Path]:
@@ -205,7 +209,7 @@ def _csv(plan, wps, geo, out, **_) -> list[Path]:
         for i, p in enumerate(wps):
             t = p["target"] or ["", "", ""]
             row = [p["seq"], p["flight"], p["kind"], "" if p["view"] is None else p["view"], *p["position"], *t,
-                   f"{p['heading_deg']:.6f}", f"{p['pitch_deg']:.6f}"]
+                   f"{p['heading_deg']:.6f}", f"{p['pitch_deg']:.6f}", f"{p['height_m']:.4f}"]
             if geo is not None:
                 row += [f"{geo[i, 0]:.9f}", f"{geo[i, 1]:.9f}", f"{geo[i, 2]:.4f}"]
             w.writerow(row)

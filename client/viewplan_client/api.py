@@ -149,7 +149,8 @@ class Client:
                    beam_width: int | None = None, views_per_face: int | None = None, up: str | None = None,
                    ground=None, min_altitude: float | None = None, gimbal_pitch=None, camera: str | None = None,
                    gsd_mm: float | None = None, metres_per_unit: float | None = None,
-                   min_clearance: float | None = None, max_waypoints: int | None = None) -> str:
+                   min_clearance: float | None = None, max_waypoints: int | None = None,
+                   triangulation_angle=None) -> str:
         """Queue a job. ``None`` leaves a field unset: the server's default applies (documented in
         the proto). ``cameras`` is a generator spec (``sphere:N``), a list of dicts (``position``,
         ``forward`` or ``look_at``, optional ``up``, ``yfov_deg``, ``znear``, ``zfar``), or a
@@ -179,7 +180,8 @@ class Client:
                     if v is not None}
         spec = pb.JobSpec(mesh_id=mesh_id, cameras=camera_spec, intrinsics=intr, prune=prune,
                           visibility_only=visibility_only, tour=tour, tour_start=tour_start or (),
-                          gimbal_pitch=gimbal_pitch or (), **optional)
+                          gimbal_pitch=gimbal_pitch or (), triangulation_angle=triangulation_angle or (),
+                          **optional)
         return self._call(self._stub.CreateJob, pb.CreateJobRequest(spec=spec)).job_id
 
     def status(self, job_id: str) -> dict:

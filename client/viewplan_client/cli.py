@@ -36,6 +36,7 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
                "--protocol": ("protocol", str), "--tour-start": ("tour_start", _numbers),
                "--tour-margin": ("tour_margin", float), "--max-flight-length": ("max_flight_length", float),
                "--beam-width": ("beam_width", int), "--views-per-face": ("views_per_face", int),
+               "--triangulation-angle": ("triangulation_angle", _numbers),
                "--up": ("up", str), "--ground": ("ground", str), "--min-altitude": ("min_altitude", float),
                "--gimbal-pitch": ("gimbal_pitch", _numbers), "--min-clearance": ("min_clearance", float),
                "--camera": ("camera", str), "--gsd": ("gsd_mm", float), "--unit": ("metres_per_unit", float),

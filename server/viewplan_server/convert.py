@@ -68,6 +68,8 @@ def spec_from_proto(msg: pb.JobSpec) -> StoredJob:
         fields["tour_start"] = tuple(msg.tour_start)
     if msg.gimbal_pitch:
         fields["gimbal_pitch"] = tuple(msg.gimbal_pitch)
+    if msg.triangulation_angle:
+        fields["triangulation_angle"] = tuple(msg.triangulation_angle)
     if which == "generator":  # never a file name: a client's camera file comes as a list
         try:
             vc.parse_generator(msg.cameras.generator)
@@ -118,6 +120,7 @@ def spec_to_proto(job: StoredJob) -> pb.JobSpec:
                      intrinsics=pb.Intrinsics(width=spec.width, height=spec.height, yfov_deg=spec.yfov_deg),
                      visibility_only=spec.visibility_only, prune=spec.prune, tour=spec.tour,
                      tour_start=spec.tour_start or (), gimbal_pitch=spec.gimbal_pitch or (),
+                     triangulation_angle=spec.triangulation_angle or (),
                      **{name: _text(getattr(spec, name)) for name in _STRINGS})
     for name in _OPTIONAL:
         if getattr(spec, name) is not None:

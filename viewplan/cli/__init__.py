@@ -57,8 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plan", help="plan views")
     p.add_argument("input", help="mesh file or visibility .npz")
-    add_spec_options(p, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit", "prune", "views_per_face", "beam_width",
-                                              "start", "plots") + AGENT_OPTIONS + TOUR_OPTIONS)
+    add_spec_options(p, VISIBILITY_OPTIONS + ("method", "rcc", "time_limit", "prune", "views_per_face",
+                                              "triangulation_angle", "beam_width", "start", "plots")
+                     + AGENT_OPTIONS + TOUR_OPTIONS)
     p.add_argument("--json", action="store_true")
     p.add_argument("--picture", default=None, help="write the coverage picture (with the tour) to this PNG")
     p.set_defaults(func=cmd_plan)

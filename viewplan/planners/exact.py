@@ -35,7 +35,7 @@ class ExactResult:
     views: list[int]
     optimal: bool
     lower_bound: int
-    lp_bound: float
+    lp_bound: float | None  # None: the model was solved without its LP bound
     stats: dict
 
 

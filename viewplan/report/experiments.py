@@ -179,10 +179,11 @@ def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
         pass
     agents = ctx.get("agents") or {}
     if agents:  # Fig. 6: SARSA and TD, as the paper shows them (one training serves both protocols)
-        from ..rl.plots import write_value_scatter
+        from ..rl.plots import value_scatter, write_value_scatter
 
         shown = {name: agents[m] for m in agents for name in ("sarsa", "td") if split_method(m)[0] == name}
-        write_value_scatter(shown or {next(iter(agents)): agents[next(iter(agents))]},
+        shown = shown or {next(iter(agents)): agents[next(iter(agents))]}
+        write_value_scatter({name: value_scatter(a) for name, a in shown.items()},
                             folder / f"{res.name}_fig6.png", title=f"{res.name}: estimated against actual return")
 
 

@@ -53,8 +53,9 @@ def _bars(ax, actual, estimated, offset: float, colour: str, label: str) -> None
         ax.plot(x, e.mean(), "o", color=colour, ms=4, label=label if i == 0 else None)
 
 
-def write_value_scatter(agents: dict, path, title: str = "") -> Path:
-    """Fig. 6 as the paper draws it, one panel per agent (``agents``: name -> trained agent): for
+def write_value_scatter(scatters: dict, path, title: str = "") -> Path:
+    """Fig. 6 as the paper draws it, one panel per agent (``scatters``: name -> its
+    :func:`value_scatter`): for
     each actual return, the mean, standard deviation and range of the estimated values of the
     states with that return, the initial (one-view) states apart, the start the policy chose
     (highest estimate) and the best starts (shortest rollouts) marked, every start rolled out."""
@@ -63,9 +64,8 @@ def write_value_scatter(agents: dict, path, title: str = "") -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(agents), figsize=(5.2 * len(agents), 5), squeeze=False)
-    for ax, (name, agent) in zip(axes[0], agents.items(), strict=True):
-        d = value_scatter(agent)
+    fig, axes = plt.subplots(1, len(scatters), figsize=(5.2 * len(scatters), 5), squeeze=False)
+    for ax, (name, d) in zip(axes[0], scatters.items(), strict=True):
         est, act, first = d["estimated"], d["actual"], d["initial"]
         _bars(ax, act[~first], est[~first], -0.12, "#0072b2", "later states")
         _bars(ax, act[first], est[first], 0.12, "#e69f00", "initial states (starts)")
