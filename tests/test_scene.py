@@ -1,6 +1,7 @@
 """The scene frame: up by file convention, a ground, the candidates a drone can take, orbit rings."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -195,6 +196,43 @@ def test_candidates_near_the_surface_are_dropped_and_legs_report_their_clearance
     assert any(f"legs {below}" in t for t in d["trace"]) == bool(below)
 
 
+def independent_distance(points, m: vm.Mesh) -> np.ndarray:
+    """Distance to the surface by trimesh's closest-point query, and negative inside the solid."""
+    tm = trimesh.Trimesh(m.vertices, m.faces, process=False)
+    _, dist, _ = trimesh.proximity.closest_point(tm, points)
+    return np.where(tm.contains(points), -dist, dist)
+
+
+def dense(path, step) -> np.ndarray:
+    path = np.asarray(path, float)
+    return np.concatenate([a + (b - a) * np.linspace(0, 1, max(2, int(np.linalg.norm(b - a) / step) + 2))[:, None]
+                           for a, b in zip(path[:-1], path[1:], strict=True)])
+
+
+def test_legs_through_the_object_are_routed_around_it_and_keep_the_clearance(tmp_path):
+    m = tower(up_axis=2)  # x and y in [-0.5, 0.5], z in [0, 3]
+    ring = [(np.cos(t), np.sin(t)) for t in np.linspace(0, 2 * np.pi, 6, endpoint=False)]
+    pos = np.array([(1.6 * x, 1.6 * y, z) for z in (0.8, 2.2) for x, y in ring])
+    look = np.array([0.0, 0.0, 1.5]) - pos
+    every = vc.make(pos, look / np.linalg.norm(look, axis=1, keepdims=True), yfov=np.radians(60), znear=0.01,
+                    zfar=20.0, width=48, height=36)
+    spec = JobSpec(mesh=m, cameras=every, width=48, height=36, min_clearance=0.5, tour_margin=-1.5, rcc=1.0,
+                   tour=True, cache_dir=str(tmp_path))  # a sphere well inside the tower: it routes nothing
+    d = pipeline.run(spec).to_dict()
+    straight = [leg for leg in d["legs"] if len(leg["path"]) == 2]
+    assert len(straight) < len(d["legs"])  # some legs needed detours
+    for leg in d["legs"]:
+        ends = np.asarray(leg["path"])[[0, -1]]
+        assert np.all(independent_distance(ends, m) >= 0.5)  # the views keep it
+        pts = dense(leg["path"], 0.5 / 40)
+        dist = independent_distance(pts, m)
+        # between the samples the route checks (1/8 of the clearance apart) it can dip by 1/16 at most
+        assert dist.min() >= 0.5 * (1 - 1 / 16) - 1e-9, leg
+        assert leg["clearance"] >= 0.5 - 1e-9
+    assert not any("nearer the surface" in t for t in d["trace"])
+    assert d["tour_length"] == pytest.approx(sum(leg["length"] for leg in d["legs"]))
+
+
 def test_the_service_plans_in_the_scene_frame_of_the_uploaded_file(tmp_path):
     import viewplan_client as vcl
 
@@ -309,3 +347,48 @@ def test_a_dji_wpml_mission_holds_the_views_above_the_take_off_point(tmp_path):
     free = pipeline.run(spec.replace(ground=None, cameras="sphere:30", tour_start=None, tour=True)).to_dict()
     with pytest.raises(InvalidInputError, match="DJI"):
         waypoints.write(free, "wpml", tmp_path / "free.kmz", origin=(47.0, 8.0, 400.0))
+
+
+@pytest.mark.parametrize("through", [((-4.0, 0, 0), (4.0, 0, 0)), ((-3.0, 1.0, 2.9), (3.0, -1.0, -2.9)),
+                                     ((0, 0, -4.0), (0.2, 0, 4.0))])
+def test_a_leg_through_a_thick_solid_is_routed_out_of_it(through):
+    from viewplan.clearance import route
+
+    m = vm.from_trimesh(trimesh.creation.box(extents=(4.0, 4.0, 4.0)))  # deeper inside than the clearance
+    path = route(np.array(through), m, 0.5)
+    dist = independent_distance(dense(path, 0.5 / 40), m)
+    assert dist.min() >= 0.5 * (1 - 1 / 16) - 1e-9 and np.allclose(path[[0, -1]], through)
+
+
+BUNNY = Path(__file__).resolve().parents[2] / "shared" / "meshes" / "bunny.ply"
+
+
+@pytest.mark.skipif(not BUNNY.exists(), reason="needs ../shared/meshes/bunny.ply")
+def test_the_flight_docs_bunny_on_its_ground_keeps_the_gimbal_the_floor_and_the_clearance(tmp_path):
+    from pymavlink import mavutil, mavwp
+
+    from viewplan import waypoints
+
+    clearance = 0.01
+    spec = JobSpec(mesh=str(BUNNY), cameras="sphere:100", width=320, height=240, rcc=0.99, up="+y", ground="auto",
+                   gimbal_pitch=(-90, 30), min_clearance=clearance, tour_start=(0.3, 0.04, 0.3), tour_margin=0.02,
+                   max_flight_length=1.6, cache_dir=str(tmp_path / "cache"))
+    result = pipeline.run(spec)
+    d = result.to_dict()
+    m = result.visibility.mesh
+    floor = float(m.vertices[:, 1].min())
+    poses = d["view_poses"]
+    assert d["coverage"] >= 0.99 and d["scene"]["ground"] == pytest.approx(floor)
+    assert all(p["position"][1] >= floor for p in poses)  # none below the ground
+    pitch = [np.degrees(np.arcsin(np.clip(p["forward"][1], -1, 1))) for p in poses]
+    assert all(-90 - 1e-9 <= x <= 30 + 1e-9 for x in pitch)
+    assert np.all(independent_distance(np.array([p["position"] for p in poses]), m) >= clearance)
+    for leg in d["legs"]:
+        assert independent_distance(dense(leg["path"], clearance / 4), m).min() >= clearance * (1 - 1 / 16), leg
+    files = waypoints.write(d, "mavlink", tmp_path / "bunny.mavlink", origin=(47.3769, 8.5417, 408), unit_m=100)
+    for f in files:
+        loader = mavwp.MAVWPLoader()
+        loader.load(str(f))
+        cmds = [loader.wp(i).command for i in range(loader.count())]
+        assert cmds[1] == mavutil.mavlink.MAV_CMD_NAV_TAKEOFF
+        assert cmds[-1] == mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH

@@ -10,6 +10,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from . import cameras as vc
 from . import mesh as vm
 from . import scene
 from . import visibility as vv
-from .clearance import path_points, surface_distance
+from .clearance import path_points, route, surface_distance
 from .coverage import Instance
 from .errors import Cancelled, InvalidInputError
 from .optics import parse_camera
@@ -98,12 +99,14 @@ def view_poses(cams: vc.Cameras, views) -> list[dict]:
 
 def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
     """The plan's views in flying order (and flights), with the spec's tour options; with
-    ``min_clearance`` each leg records its nearest approach to the surface (``clearance``), and the
-    plan's trace names the legs that come nearer than the limit."""
+    ``min_clearance`` legs are routed around the surface (:func:`viewplan.clearance.route`), each
+    records its nearest approach (``clearance``), and the plan's trace names the legs that still
+    come nearer than the limit."""
     center, radius = vis.mesh.bounding_sphere
     sphere = Sphere(center, max(0.0, radius + spec.tour_margin))
+    around = None if spec.min_clearance is None else partial(route, mesh=vis.mesh, clearance=spec.min_clearance)
     out = plan_tour(plan.views, vis.cameras.position, sphere, spec.tour_start, spec.tour_closed,
-                    spec.max_flight_length, spec.max_waypoints)
+                    spec.max_flight_length, spec.max_waypoints, around)
     if spec.min_clearance is not None:
         near = []
         for k, leg in enumerate(out.legs):
@@ -113,7 +116,8 @@ def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
                 near.append(k)
         if near:
             plan.trace.append(f"{len(near)} legs pass nearer the surface than min_clearance "
-                              f"{spec.min_clearance:g} (legs {near}; raise tour_margin to route them wider)")
+                              f"{spec.min_clearance:g} (legs {near}: next to a take-off point that near, or "
+                              "past the detours a leg may take; raise tour_margin to route them wider)")
     return out
 
 

@@ -341,7 +341,7 @@ class Tour:
 
 
 def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: bool = True,
-              max_flight_length: float | None = None, max_waypoints: int | None = None) -> Tour:
+              max_flight_length: float | None = None, max_waypoints: int | None = None, route=None) -> Tour:
     """Order the views ``views`` (whose camera positions are ``positions`` (V, 3)) into a tour.
 
     Parameters
@@ -355,6 +355,10 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
     max_waypoints : int or None
         ... and each with at most this many waypoints (views and detour points, take-off and landing
         not counted), as flight apps limit a mission.
+    route : callable or None
+        Reroutes a leg's (k, 3) path (around the surface, :func:`viewplan.clearance.route`). Legs are
+        rerouted as the tour takes them, and the order and flights are planned again with the
+        rerouted lengths until every leg flown has been rerouted.
 
     Raises
     ------
@@ -371,12 +375,22 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
     _check_outside(pts, views, given, sphere)
     d = distance_matrix(pts, sphere)
     label = (lambda i: "start" if i == 0 else views[i - 1]) if given else (lambda i: views[i])
+    routed: dict[tuple[int, int], np.ndarray] = {}
+
+    def leg(a: int, b: int) -> np.ndarray:
+        key = (min(a, b), max(a, b))
+        if key not in routed:
+            path = leg_path(pts[key[0]], pts[key[1]], sphere)
+            routed[key] = path if route is None else route(path)
+            d[a, b] = d[b, a] = path_length(routed[key])
+        return routed[key] if a <= b else routed[key][::-1]
+
     def legs_of(node_orders):
         legs, order = [], []
         for k, nodes in enumerate(node_orders):
             seq = list(nodes) + ([nodes[0]] if closed and len(nodes) > 1 else [])
             for a, b in itertools.pairwise(seq):
-                path = leg_path(pts[a], pts[b], sphere)
+                path = leg(a, b)
                 legs.append({"from": label(a), "to": label(b), "length": path_length(path), "path": path.tolist(),
                              "flight": k + 1})
             order += [label(i) for i in nodes if not (given and i == 0) and label(i) not in order]
@@ -387,15 +401,18 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
         if not closed:
             raise InvalidInputError("flights start and end at the start point; ask for a closed tour", "tour_closed")
         budget = math.inf if max_flight_length is None else max_flight_length
-        out_back = d[0] * 2
-        worst = int(out_back.argmax())
-        if out_back[worst] > budget * (1 + 1e-12):
-            raise InvalidInputError(f"must be at least {out_back[worst]:.6g} mesh units: the out-and-back flight "
-                                    f"to view {label(worst)} is that long", "max_flight_length")
         cap = max_waypoints
         while True:  # detours add waypoints: fewer views per flight until every flight fits
+            out_back = d[0] * 2
+            worst = int(out_back.argmax())
+            if out_back[worst] > budget * (1 + 1e-12):
+                raise InvalidInputError(f"must be at least {out_back[worst]:.6g} mesh units: the out-and-back "
+                                        f"flight to view {label(worst)} is that long", "max_flight_length")
+            before = len(routed)
             groups = split_flights(d, budget, cap) or [[0]]
             legs, order = legs_of(groups)
+            if len(routed) > before and route is not None:
+                continue  # lengths changed: plan the flights again
             most = max(_waypoints_per_flight(legs).values(), default=0)
             if max_waypoints is None or most <= max_waypoints:
                 break
@@ -408,7 +425,11 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
         flights = [{"views": [label(i) for i in g if i != 0 or (not given and k == 0)], "length": tour_cost(d, g, True)}
                    for k, g in enumerate(groups)]
     else:
-        legs, order = legs_of([solve(d, closed)])
+        while True:
+            before = len(routed)
+            legs, order = legs_of([solve(d, closed)])
+            if len(routed) == before or route is None:
+                break
     return Tour(order=order, tour_length=float(sum(leg["length"] for leg in legs)), closed=closed,
                 start=start_pt.tolist(), legs=legs, sphere=sphere, flights=flights,
                 max_flight_length=max_flight_length, max_waypoints=max_waypoints)
