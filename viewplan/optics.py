@@ -14,6 +14,10 @@ from dataclasses import dataclass
 
 from .errors import InvalidInputError
 
+#: The pitch range of common drone gimbals, and what Litchi and DJI's WPML accept (degrees above
+#: the horizon).
+GIMBAL_PITCH_DEG = (-90.0, 30.0)
+
 #: Named cameras: (sensor width mm, focal length mm, image width px, image height px), from the makers'
 #: specifications.
 PRESETS = {

@@ -16,6 +16,7 @@ from . import cameras as vc
 from .clearance import surface_distance
 from .errors import InvalidInputError
 from .mesh import Mesh
+from .optics import GIMBAL_PITCH_DEG
 
 AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
         "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
@@ -23,8 +24,6 @@ UP_CHOICES = ("auto", *AXES)
 #: Files whose convention is y up (glTF's, and what most OBJ exporters write); every other file,
 #: and a mesh given as arrays, is taken as z up.
 Y_UP_SUFFIXES = (".gltf", ".glb", ".obj")
-#: The pitch range of common drone gimbals (degrees above the horizon), used once a ground is set.
-GIMBAL_PITCH_DEG = (-90.0, 30.0)
 
 
 @dataclass(frozen=True)
@@ -63,7 +62,7 @@ def frame(mesh: Mesh, up: str = "auto", ground=None, min_altitude: float = 0.0, 
 
     ``up``: one of :data:`UP_CHOICES`; ``auto`` takes the file format's convention. ``ground``:
     None, ``"auto"`` (the mesh's lowest point along up) or a height along up. ``gimbal_pitch``: None
-    takes :data:`GIMBAL_PITCH_DEG` once a ground is set.
+    takes :data:`viewplan.optics.GIMBAL_PITCH_DEG` once a ground is set.
     """
     if up == "auto":
         suffix = Path(source).suffix.lower() if source is not None else ""

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InvalidInputError
+from .optics import GIMBAL_PITCH_DEG
 
 FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "litchi", "wpml", "gltf", "transforms")
 GEO_FORMATS = ("kml", "mavlink", "qgc", "litchi", "wpml")
@@ -222,8 +223,6 @@ LITCHI_COLUMNS = ("latitude", "longitude", "altitude(m)", "heading(deg)", "curve
                   "altitudemode", "speed(m/s)", "poi_latitude", "poi_longitude", "poi_altitude(m)",
                   "poi_altitudemode", "photo_timeinterval", "photo_distinterval")
 LITCHI_TAKE_PHOTO, LITCHI_NO_ACTION = 1, -1
-#: The pitch range Litchi and DJI's gimbals accept (degrees).
-LITCHI_PITCH = (-90.0, 30.0)
 
 
 def _litchi(plan, wps, geo, out, **_) -> list[Path]:
@@ -253,10 +252,10 @@ def _litchi(plan, wps, geo, out, **_) -> list[Path]:
 
 def _check_gimbal(wps, idx, k: int, app: str) -> None:
     pitch = [wps[i]["pitch_deg"] for i in idx if wps[i]["kind"] == "view"]
-    if pitch and not (LITCHI_PITCH[0] <= min(pitch) and max(pitch) <= LITCHI_PITCH[1]):
+    if pitch and not (GIMBAL_PITCH_DEG[0] <= min(pitch) and max(pitch) <= GIMBAL_PITCH_DEG[1]):
         raise InvalidInputError(f"flight {k}: a view's gimbal pitch ({min(pitch):.1f}..{max(pitch):.1f} degrees) "
-                                f"is outside {app}'s -90..30; plan with a ground (its gimbal limits "
-                                "default to that range)", "format")
+                                f"is outside {app}'s {GIMBAL_PITCH_DEG[0]:g}..{GIMBAL_PITCH_DEG[1]:g}; plan "
+                                "with a ground (its gimbal limits default to that range)", "format")
 
 
 #: DJI's WPML (KMZ) namespace, and the aircraft a mission names (droneEnumValue, droneSubEnumValue):
