@@ -206,6 +206,11 @@ class Instance:
         masks, (E,) int64 split positions."""
         return self._edges[0]
 
+    @property
+    def has_boundary(self) -> bool:
+        """Whether NBV's boundary structures (:attr:`edge_candidates`) are built already."""
+        return "_edges" in vars(self)
+
     @cached_property
     def _edges(self):
         ef_indptr, ef_faces = self.edge_faces

@@ -250,7 +250,7 @@ def _portfolio(instance: Instance, rcc: float, best: _Best, deadline: float, heu
 def _boundary_affordable(instance: Instance, deadline: float) -> bool:
     """Whether NBV's boundary structures are built, or would be by ``deadline`` (at
     :data:`EDGE_PAIRS_PER_S`)."""
-    return "_edges" in vars(instance) or instance.seen.nnz / EDGE_PAIRS_PER_S < deadline - time.perf_counter()
+    return instance.has_boundary or instance.seen.nnz / EDGE_PAIRS_PER_S < deadline - time.perf_counter()
 
 
 def _help(instance: Instance, rcc: float, best: _Best, deadline: float, worker: threading.Thread,
