@@ -1,7 +1,7 @@
 """Retrain the agents of the committed Table 1 run with its settings, redraw Figure 6 (SARSA and TD)
-and record the ablation `greedy_from_policy_start` (the run keeps no trained networks). A mesh is only
-updated when every retrained agent's paper-protocol plan reproduces results.json; meshes already
-recorded are skipped, so an interrupted run resumes.
+and record its numbers (`fig6`) and the ablation `greedy_from_policy_start` (the run keeps no trained
+networks). A mesh is only updated when every retrained agent's paper-protocol plan reproduces
+results.json; meshes already recorded are skipped, so an interrupted run resumes.
 
     python scripts/fig6.py ../shared/meshes --out docs/results/meshes --jobs 2
 """
@@ -20,10 +20,11 @@ from viewplan import JobSpec, pipeline  # noqa: E402
 from viewplan.planners import greedy  # noqa: E402
 from viewplan.report.experiments import expand, load_results, paper_rcc, write_results  # noqa: E402
 from viewplan.rl import planning  # noqa: E402
-from viewplan.rl.plots import value_scatter, write_value_scatter  # noqa: E402
+from viewplan.rl.plots import value_scatter, value_summary, write_value_scatter  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ("sarsa", "watkins-q", "td")
+SHOWN = ("sarsa", "td")  # in Figure 6, as the paper shows them
 
 
 def retrain(path: Path, record, name: str):
@@ -48,8 +49,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     records = load_results(args.results)
     by_name = {r.name: r for r in records}
-    paths = [p for p in expand(args.meshes) if p.stem in by_name
-             and set(by_name[p.stem].greedy_from_policy_start) != set(AGENTS)]
+    paths = [p for p in expand(args.meshes) if p.stem in by_name and (
+        set(by_name[p.stem].greedy_from_policy_start) != set(AGENTS) or set(by_name[p.stem].fig6) != set(SHOWN))]
     # longest training first, so the slowest mesh does not start last
     tasks = sorted(((p, a) for p in paths for a in AGENTS),
                    key=lambda t: -by_name[t[0].stem].seconds.get(f"{t[1]}:paper", 0))
@@ -70,9 +71,10 @@ def main(argv=None) -> int:
             done[path.stem][name] = (scatter, from_start) if ok else None
             if len(done[path.stem]) == len(AGENTS) and all(done[path.stem].values()):
                 got = done.pop(path.stem)
-                write_value_scatter({a: got[a][0] for a in ("sarsa", "td")}, args.out / f"{path.stem}_fig6.png",
+                write_value_scatter({a: got[a][0] for a in SHOWN}, args.out / f"{path.stem}_fig6.png",
                                     title=f"{path.stem}: estimated against actual return")
                 r.greedy_from_policy_start = {a: got[a][1] for a in AGENTS}
+                r.fig6 = {a: value_summary(got[a][0]) for a in SHOWN}
                 write_results(args.results.parent, records)
     return 1 if failed else 0
 

@@ -35,6 +35,9 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
         paper = {m.split(":")[0] for m in r["views"] if m.endswith(":paper")}
         assert paper and set(r["greedy_from_policy_start"]) == paper
         assert all(r["lower_bound"] <= n <= r["candidates"] for n in r["greedy_from_policy_start"].values())
+        assert set(r["fig6"]) == {"sarsa", "td"}  # Figure 6's numbers, as drawn
+        assert all(f["starts"] == r["candidates"] and f["chosen_views"] >= f["best_views"] >= r["lower_bound"]
+                   for f in r["fig6"].values())
     # both protocols plan with one training of each agent: the same plans as training apart
     from viewplan import pipeline
     from viewplan.spec import JobSpec
@@ -83,7 +86,7 @@ def test_report_tables_figures_and_scene(tmp_path, monkeypatch):
 
 def test_fig6_pairs_each_visited_state_with_its_return():
     from viewplan.rl import planning
-    from viewplan.rl.plots import policy_value, value_scatter
+    from viewplan.rl.plots import policy_value, value_scatter, value_summary
 
     from .helpers import random_instance
 
@@ -101,6 +104,10 @@ def test_fig6_pairs_each_visited_state_with_its_return():
     assert {x for x, _ in d["best"]} == {-float(min(lengths.values()))}
     chosen = int(planning.policy_plan(agent, "value")[0][0])  # the paper's protocol starts there
     assert d["chosen"] == (-float(lengths[chosen]), planning.start_value(agent, chosen))
+    s = value_summary(d)
+    assert (s["chosen_views"], s["best_views"]) == (lengths[chosen], min(lengths.values()))
+    assert (s["states"], s["starts"]) == (len(act), len(lengths))
+    assert s["mean_error"] == pytest.approx(np.mean(est - act), abs=1e-3)
 
 
 def test_a_report_spec_checks_its_fields():

@@ -17,6 +17,7 @@ from .. import methods as vmethods
 from .. import pipeline, registry, viewer
 from ..errors import ViewplanError
 from ..planners import greedy
+from ..rl.plots import value_scatter, value_summary, write_value_scatter
 from . import pictures
 from .settings import ReportSpec, split_method
 
@@ -67,6 +68,8 @@ class MeshResult:
     #: agent -> views of greedy NBV(0) from the start its paper-protocol plan chose: what learned λ
     #: adds over that start alone
     greedy_from_policy_start: dict = field(default_factory=dict)
+    #: sarsa, td -> :func:`viewplan.rl.plots.value_summary` of its Figure 6
+    fig6: dict = field(default_factory=dict)
     error: str = ""
 
 
@@ -133,7 +136,23 @@ def run_mesh(path: Path, spec: ReportSpec, log) -> tuple[MeshResult, dict | None
             row[method] = _plan(job, vis, trained)[0].n_views
         res.by_rcc[rcc] = row
     best = min(plans.values(), key=lambda p: p.n_views)
-    return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy"), "agents": agents}
+    scatters = figure6(agents)
+    res.fig6 = {name: value_summary(s) for name, s in scatters.items()}
+    return res, {"mesh": mesh, "vis": vis, "cams": cams, "best": best, "greedy": plans.get("greedy"),
+                 "scatters": scatters}
+
+
+def figure6(agents: dict) -> dict:
+    """Fig. 6's scatter of SARSA and TD, as the paper shows them (one training serves both
+    protocols), or of the first agent trained when neither is: ``method -> agent`` in, ``name ->
+    scatter`` out."""
+    if not agents:
+        return {}
+    shown = {name: agents[m] for m in agents for name in ("sarsa", "td") if split_method(m)[0] == name}
+    if not shown:
+        first = next(iter(agents))
+        shown = {split_method(first)[0]: agents[first]}
+    return {name: value_scatter(agent) for name, agent in shown.items()}
 
 
 def _plan(spec, vis, trained: dict, progress=None):
@@ -177,14 +196,9 @@ def write_pictures(out: Path, res: MeshResult, ctx: dict) -> None:
         viewer.write(ctx["vis"], best.to_dict(), folder / f"{res.name}_viewer.html")
     except ViewplanError:  # set up without the viewer (scripts/setup.sh --no-viewer): the pictures stand
         pass
-    agents = ctx.get("agents") or {}
-    if agents:  # Fig. 6: SARSA and TD, as the paper shows them (one training serves both protocols)
-        from ..rl.plots import value_scatter, write_value_scatter
-
-        shown = {name: agents[m] for m in agents for name in ("sarsa", "td") if split_method(m)[0] == name}
-        shown = shown or {next(iter(agents)): agents[next(iter(agents))]}
-        write_value_scatter({name: value_scatter(a) for name, a in shown.items()},
-                            folder / f"{res.name}_fig6.png", title=f"{res.name}: estimated against actual return")
+    if ctx["scatters"]:
+        write_value_scatter(ctx["scatters"], folder / f"{res.name}_fig6.png",
+                            title=f"{res.name}: estimated against actual return")
 
 
 def write_table(out: Path, results: list[MeshResult], methods) -> None:

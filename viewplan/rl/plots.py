@@ -43,6 +43,15 @@ def value_scatter(agent) -> dict:
             "best": [(-float(shortest), value[c]) for c, n in lengths.items() if n == shortest]}
 
 
+def value_summary(scatter: dict) -> dict:
+    """What Figure 6 shows of one agent, as numbers (``results.json``'s ``fig6``): the views of the
+    rollout from the start it chose and from the best starts, the states and starts drawn, and the
+    mean of estimated less actual return (positive: optimistic)."""
+    return {"chosen_views": int(round(-scatter["chosen"][0])), "best_views": int(round(-scatter["best"][0][0])),
+            "states": len(scatter["actual"]), "starts": int(scatter["initial"].sum()),
+            "mean_error": round(float(np.mean(scatter["estimated"] - scatter["actual"])), 3)}
+
+
 def _bars(ax, actual, estimated, offset: float, colour: str, label: str) -> None:
     """Mean (marker), standard deviation (thick bar) and range (thin bar) of the estimates per actual return."""
     for i, r in enumerate(np.unique(actual)):
