@@ -109,11 +109,14 @@ def test_cache_serves_the_same_matrix(tmp_path):
     assert np.array_equal(vv.cached(m, cams, cache_dir=tmp_path).pixels.toarray(), a.pixels.toarray())
 
 
-def test_cli_visibility_then_plan_json(tmp_path, box_file, capsys):
+def test_cli_visibility_then_plan_json(tmp_path, box_file, capsys, monkeypatch):
+    monkeypatch.setenv("VIEWPLAN_CACHE_DIR", str(tmp_path / "cache"))
     out = tmp_path / "vis.npz"
     r = run_cli("visibility", box_file, "--cameras", "sphere:20", "--width", "64", "--height", "48", "--out", out)
     assert r.returncode == 0, r.stderr
     assert "0 degenerate" in r.stdout and "0 border" in r.stdout
+    (entry,) = (tmp_path / "cache" / "visibility").glob("*.npz")
+    assert entry.read_bytes() == out.read_bytes()  # the cached file itself, not written a second time
     for method in ("greedy", "alternating", "exact", "td"):  # in this process: the command's own process is above
         extra = ["--episodes", "20"] if method == "td" else []
         assert main(["plan", str(out), "--method", method, "--json", *extra]) == 0

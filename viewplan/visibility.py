@@ -298,10 +298,16 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("VIEWPLAN_CACHE_DIR", Path.home() / ".cache" / "viewplan"))
 
 
+def cache_path(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
+               cache_dir: Path | None = None) -> Path:
+    """Where :func:`cached` keeps the matrix of these inputs."""
+    return Path(cache_dir or default_cache_dir()) / "visibility" / f"{cache_key(mesh, cameras, settings)}.npz"
+
+
 def cached(mesh: Mesh, cameras: cam.Cameras, settings: Settings = Settings(),
            cache_dir: Path | None = None, progress=None, jobs: int | None = 1, executor=None) -> Visibility:
     """:func:`compute`, memoised on disk by mesh hash + camera hash + settings."""
-    path = Path(cache_dir or default_cache_dir()) / "visibility" / f"{cache_key(mesh, cameras, settings)}.npz"
+    path = cache_path(mesh, cameras, settings, cache_dir)
     if path.is_file():
         try:
             return load(path)

@@ -4,6 +4,7 @@ heavy modules are imported inside them, so ``viewplan --help`` starts fast."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 from ..errors import InvalidInputError, ViewplanError
@@ -50,7 +51,12 @@ def cmd_visibility(args) -> int:
             vis = pipeline.visibility(spec.replace(mesh=mesh), bars, executor=executor)
         finally:
             bars.close()
-    vv.save(vis, args.out)
+    done = vv.cache_path(vis.mesh, vis.cameras, vis.settings, spec.cache_dir)
+    if done.is_file():  # the cache holds this very file: copied, not written again (1.4 GB at 1.3M faces)
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(done, args.out)
+    else:
+        vv.save(vis, args.out)
     if result is not None and result.scene:
         print(scene_line(result.scene))
     s = pipeline.coverage_summary(vis)
