@@ -116,7 +116,7 @@ def test_cli_visibility_then_plan_json(tmp_path, box_file, capsys, monkeypatch):
     assert r.returncode == 0, r.stderr
     assert "0 degenerate" in r.stdout and "0 border" in r.stdout
     (entry,) = (tmp_path / "cache" / "visibility").glob("*.npz")
-    assert entry.read_bytes() == out.read_bytes()  # the cached file itself, not written a second time
+    assert entry.read_bytes() == out.read_bytes()  # the cache entry, byte for byte
     for method in ("greedy", "alternating", "exact", "td"):  # in this process: the command's own process is above
         extra = ["--episodes", "20"] if method == "td" else []
         assert main(["plan", str(out), "--method", method, "--json", *extra]) == 0
