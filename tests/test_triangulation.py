@@ -39,29 +39,38 @@ def angle_deg(a, b, at) -> float:
     return float(np.degrees(np.arccos(np.clip(u @ w / np.linalg.norm(u) / np.linalg.norm(w), -1, 1))))
 
 
-def covered(inst: cov.Instance, positions, views, k, lo, hi) -> np.ndarray:
-    """(F,) the faces that ``views`` cover: min(k, candidates) of them see it, two at an angle in range."""
+def in_range(inst: cov.Instance, positions, lo, hi) -> np.ndarray:
+    """(F, V, V) bool: the two views meet at the face's centroid at an angle in [lo, hi]."""
+    u = positions[None, :, :] - inst.mesh.face_centers[:, None, :]
+    u /= np.linalg.norm(u, axis=2, keepdims=True)
+    angle = np.degrees(np.arccos(np.clip(np.einsum("fad,fbd->fab", u, u), -1, 1)))
+    return (angle >= lo - 1e-9) & (angle <= hi + 1e-9) & ~np.eye(len(positions), dtype=bool)[None]
+
+
+def covered(inst: cov.Instance, ok: np.ndarray, views, k) -> np.ndarray:
+    """(F,) the faces that ``views`` cover: min(k, candidates) of them see it, two of those at an angle
+    in range (``ok``, :func:`in_range`)."""
     seen = inst.seen.toarray()
-    out = np.zeros(inst.mesh.n_faces, dtype=bool)
-    for f, centre in enumerate(inst.mesh.face_centers):
-        mine = [v for v in views if seen[v, f]]
-        out[f] = len(mine) >= min(k, seen[:, f].sum()) and any(
-            lo <= angle_deg(positions[a], positions[b], centre) <= hi for a, b in itertools.combinations(mine, 2))
-    return out
+    x = np.zeros(inst.n_views, dtype=bool)
+    x[list(views)] = True
+    mine = seen & x[:, None]  # (V, F)
+    enough = mine.sum(axis=0) >= np.minimum(k, seen.sum(axis=0))
+    paired = np.einsum("fab,af,bf->f", ok.astype(np.int64), mine.astype(np.int64), mine.astype(np.int64)) > 0
+    return enough & paired
 
 
-def relative(inst, positions, views, k, lo, hi) -> float:
+def relative(inst, ok, views, k) -> float:
     """Coverage as this rule defines it: of the faces that some two candidates triangulate."""
-    can = covered(inst, positions, range(inst.n_views), k, lo, hi)
-    done = covered(inst, positions, views, k, lo, hi)
+    can = covered(inst, ok, range(inst.n_views), k)
+    done = covered(inst, ok, views, k)
     areas = inst.mesh.face_areas
     return 1.0 if done[can].all() else areas[done].sum() / areas[can].sum()
 
 
-def brute_force(inst, positions, rcc, k, lo, hi) -> int:
+def brute_force(inst, ok, rcc, k) -> int:
     for n in range(1, inst.n_views + 1):
         for views in itertools.combinations(range(inst.n_views), n):
-            c = relative(inst, positions, views, k, lo, hi)
+            c = relative(inst, ok, views, k)
             if (c >= 1.0) if rcc >= 1 else (c >= rcc - 1e-9):
                 return n
     raise AssertionError("no subset covers")
@@ -76,8 +85,9 @@ def test_two_views_3_degrees_apart_do_not_triangulate_and_10_degrees_apart_do(me
     positions = around([0, 3, 10])
     inst = all_see(square(), 3)
     tri = pairs(inst, positions, RANGE)
-    assert relative(inst, positions, [0, 1], 2, *RANGE) == 0.0  # the known answers, computed here
-    assert relative(inst, positions, [0, 2], 2, *RANGE) == relative(inst, positions, [1, 2], 2, *RANGE) == 1.0
+    ok = in_range(inst, positions, *RANGE)
+    assert relative(inst, ok, [0, 1], 2) == 0.0  # the known answers, computed here
+    assert relative(inst, ok, [0, 2], 2) == relative(inst, ok, [1, 2], 2) == 1.0
     from viewplan.pairs import coverage
 
     assert coverage(inst, tri, [0, 1], 2) == 0.0 and coverage(inst, tri, [0, 2], 2) == 1.0
@@ -118,14 +128,15 @@ def test_plans_against_brute_force_with_angles_computed_here(seed, rcc):
     inst, positions = scattered(seed)
     lo, hi = 20.0, 70.0
     tri = pairs(inst, positions, (lo, hi))
-    opt = brute_force(inst, positions, rcc, 2, lo, hi)
+    ok = in_range(inst, positions, lo, hi)
+    opt = brute_force(inst, ok, rcc, 2)
     for method in ("exact", "best"):
         p = methods.plan(inst, method, rcc, views_per_face=2, pairs=tri, time_limit=20)
         assert p.n_views == opt and p.optimal and p.lower_bound == opt, method
-        assert meets(relative(inst, positions, p.views, 2, lo, hi), rcc)
+        assert meets(relative(inst, ok, p.views, 2), rcc)
     g = methods.plan(inst, "greedy", rcc, views_per_face=2, pairs=tri)
-    assert g.n_views >= opt and meets(relative(inst, positions, g.views, 2, lo, hi), rcc)
-    assert g.coverage == pytest.approx(relative(inst, positions, g.views, 2, lo, hi))
+    assert g.n_views >= opt and meets(relative(inst, ok, g.views, 2), rcc)
+    assert g.coverage == pytest.approx(relative(inst, ok, g.views, 2))
 
 
 def test_triangulation_never_needs_fewer_views_and_the_trace_counts_faces_no_pair_reaches():
@@ -135,7 +146,8 @@ def test_triangulation_never_needs_fewer_views_and_the_trace_counts_faces_no_pai
     p = methods.plan(inst, "exact", 1.0, views_per_face=2, pairs=tri)
     assert p.n_views >= plain.n_views
     lone = int((inst.coverable & ~tri.has_pair).sum())
-    assert lone == int((~covered(inst, positions, range(inst.n_views), 2, 20, 70) & inst.coverable).sum())
+    ok = in_range(inst, positions, 20.0, 70.0)
+    assert lone == int((~covered(inst, ok, range(inst.n_views), 2) & inst.coverable).sum())
     assert any(f"{lone} faces" in note and "no plan covers them" in note for note in p.trace) == (lone > 0)
 
 
