@@ -113,6 +113,7 @@ def claims(records: list[dict], paper_objects: dict[str, str]) -> dict[str, list
     doc.append(f"From RCC {max(below)} to {min(below)} the agents under the paper's protocol total "
                + ("at least as many views as greedy at every RCC" if never_fewer else "fewer views than greedy "
                   "at some RCC"))
+    doc += _ablation_and_figure6(records, total)
     for r in records:
         v = r["views"]
         best_ours = min(v[a] for a in AGENTS)
@@ -121,6 +122,39 @@ def claims(records: list[dict], paper_objects: dict[str, str]) -> dict[str, list
     episodes = sorted({r["episodes"] for r in records})
     out["benchmarks.md"].append(f"{episodes[0] // 1000}K episodes per agent on every mesh and {episodes[-1] // 1000}K "
                                 "on duck and knot")
+    return out
+
+
+def _ablation_and_figure6(records, total: dict) -> list[str]:
+    """Greedy from the start each paper-protocol policy chose, and what Figure 6 shows, over the meshes
+    whose retraining (scripts/fig6.py) reproduced every agent's plan."""
+    done = [r for r in records if r.get("greedy_from_policy_start") and r.get("fig6")]
+    n, others = len(done), [r["name"] for r in records if r not in done]
+    paper = {a: sum(r["views"][f"{a}:paper"] for r in done) for a in AGENTS}
+    start = {a: sum(r["greedy_from_policy_start"][a] for r in done) for a in AGENTS}
+    fewer = {a: sum(r["views"][f"{a}:paper"] < r["greedy_from_policy_start"][a] for r in done) for a in AGENTS}
+    more = {a: sum(r["views"][f"{a}:paper"] > r["greedy_from_policy_start"][a] for r in done) for a in AGENTS}
+    out = [f"reproduced every agent's paper-protocol plan on {n} of {len(records)} meshes (all but "
+           + ", ".join(others) + ")",
+           f"On those {n} meshes greedy from the start each paper-protocol policy chose totals "
+           + " / ".join(str(start[a]) for a in AGENTS) + " views (SARSA / Watkins-Q / TD), against the policies' "
+           + " / ".join(str(paper[a]) for a in AGENTS),
+           "the policy needs fewer views than greedy from its own start on "
+           + " / ".join(str(fewer[a]) for a in AGENTS) + f" of {n} meshes and more on "
+           + " / ".join(str(more[a]) for a in AGENTS)]
+    shown = ("sarsa", "td")
+    best = {a: sum(r["fig6"][a]["chosen_views"] == r["fig6"][a]["best_views"] for r in done) for a in shown}
+    out.append(f"the start the policy chose has the shortest rollout of all starts on {best['sarsa']} of {n} meshes "
+               f"for SARSA and {best['td']} for TD")
+    err = {a: [r["fig6"][a]["mean_error"] for r in done] for a in shown}
+    out.append("The mean of estimated less actual return over the states drawn lies between "
+               + " and ".join(f"{min(err[a]):+.2f} and {max(err[a]):+.2f} for {NAMES[a]}" for a in shown))
+    by_name = {r["name"]: r for r in done}
+    for name in ("bunny", "duck"):
+        f = by_name[name]["fig6"]
+        out.append(f"On {name}, " + "; ".join(
+            f"{NAMES[a]}'s chosen start rolls out in {f[a]['chosen_views']} views and its best starts in "
+            f"{f[a]['best_views']}" for a in shown))
     return out
 
 

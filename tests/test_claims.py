@@ -24,6 +24,8 @@ def test_the_committed_docs_state_what_the_results_hold():
     ("results/README.md", "| 9 | 7 (+22%) | 7 (+22%) | 7 | 6 / 6 |", "| 9 | 7 (+22%) | 7 (+22%) | 7 | 6 / 5 |"),
     ("results/README.md", "At RCC 0.98 greedy totals 130 views", "At RCC 0.98 greedy totals 129 views"),
     ("benchmarks.md", "and 100K on duck", "and 101K on duck"),
+    ("results/README.md", "totals 261 / 264 / 271 views", "totals 261 / 265 / 271 views"),  # the ablation
+    ("results/README.md", "on 13 of 21 meshes for SARSA", "on 14 of 21 meshes for SARSA"),  # Figure 6
 ])
 def test_a_number_changed_by_one_is_caught(tmp_path, doc, before, after):
     for name in ("results/README.md", "results/results.json", "benchmarks.md"):
