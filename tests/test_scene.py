@@ -383,8 +383,8 @@ def test_the_flight_docs_bunny_on_its_ground_keeps_the_gimbal_the_floor_and_the_
     pitch = [np.degrees(np.arcsin(np.clip(p["forward"][1], -1, 1))) for p in poses]
     assert all(-90 - 1e-9 <= x <= 30 + 1e-9 for x in pitch)
     assert np.all(independent_distance(np.array([p["position"] for p in poses]), m) >= clearance)
-    for leg in d["legs"]:
-        assert independent_distance(dense(leg["path"], clearance / 4), m).min() >= clearance * (1 - 1 / 16), leg
+    pts = np.concatenate([dense(leg["path"], clearance / 4) for leg in d["legs"]])
+    assert independent_distance(pts, m).min() >= clearance * (1 - 1 / 16)
     files = waypoints.write(d, "mavlink", tmp_path / "bunny.mavlink", origin=(47.3769, 8.5417, 408), unit_m=100)
     for f in files:
         loader = mavwp.MAVWPLoader()
