@@ -319,14 +319,17 @@ def _in_range(dirs, a, b, cos_max, cos_min):
 @njit(cache=True)
 def pairable_entries(indptr, dirs, cos_max, cos_min, out):
     """Marks ``out`` (nnz,) bool where a face's candidate (one entry of its view list) has a partner
-    in that list whose angle at the face lies in range: unit directions ``dirs`` (nnz, 3), the
-    range as cosines (of the largest and of the smallest angle)."""
+    in that list whose angle at the face lies in range, and returns how many such pairs there are:
+    unit directions ``dirs`` (nnz, 3), the range as cosines (of the largest and of the smallest angle)."""
+    n = 0
     for f in range(len(indptr) - 1):
         for a in range(indptr[f], indptr[f + 1]):
             for b in range(a + 1, indptr[f + 1]):
                 if _in_range(dirs, a, b, cos_max, cos_min):
                     out[a] = True
                     out[b] = True
+                    n += 1
+    return n
 
 
 @njit(cache=True)
@@ -346,14 +349,9 @@ def add_paired_view(view, row, indptr, views, dirs, cos_max, cos_min, counts, pa
 
 
 @njit(cache=True)
-def pairs_in_range(indptr, dirs, cos_max, cos_min):
-    """(P,) int64 ``a`` and (P,) ``b`` (a < b): the entries of each pair of a face's candidates whose
-    angle at the face lies in range, face by face."""
-    n = 0
-    for f in range(len(indptr) - 1):
-        for a in range(indptr[f], indptr[f + 1]):
-            for b in range(a + 1, indptr[f + 1]):
-                n += _in_range(dirs, a, b, cos_max, cos_min)
+def pairs_in_range(indptr, dirs, cos_max, cos_min, n):
+    """(n,) int64 ``a`` and (n,) ``b`` (a < b): the entries of each of the ``n`` pairs of a face's
+    candidates whose angle at the face lies in range (:func:`pairable_entries` counts them), face by face."""
     out_a, out_b = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     n = 0
     for f in range(len(indptr) - 1):

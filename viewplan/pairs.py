@@ -30,30 +30,39 @@ class Pairs:
     angle_deg : (2,) the range, degrees
     indptr : (F + 1,) int64, views : (nnz,) int64
         The candidates that see each face, ascending.
+    faces : (nnz,) int64
+        The face of each entry.
     dirs : (nnz, 3) float64
         Unit vectors from each face's centroid to each of those cameras.
     pairable : (nnz,) bool
         The candidate has a partner in range for that face.
+    n_pairs : int
+        Pairs of a face's candidates in range, over all faces.
     has_pair : (F,) bool
         Some two candidates triangulate the face: the faces a plan can cover.
+    coverable_area : float, n_coverable : int
+        Their area and number.
     """
 
     angle_deg: tuple[float, float]
     indptr: np.ndarray
     views: np.ndarray
+    faces: np.ndarray
     dirs: np.ndarray
     pairable: np.ndarray
+    n_pairs: int
     has_pair: np.ndarray
+    coverable_area: float
+    n_coverable: int
 
     @property
     def cosines(self) -> tuple[float, float]:
-        """Cosines of the largest and of the smallest angle (the range as the kernels test it)."""
-        lo, hi = np.radians(self.angle_deg)
-        return float(np.cos(hi)), float(np.cos(lo))
+        return _cosines(*self.angle_deg)
 
-    def coverable(self, instance: Instance) -> tuple[float, int]:
-        """Area and number of the faces a plan can cover."""
-        return float(instance.mesh.face_areas[self.has_pair].sum()), int(self.has_pair.sum())
+
+def _cosines(lo: float, hi: float) -> tuple[float, float]:
+    """Cosines of the largest and of the smallest angle, degrees: the range as the kernels test it."""
+    return float(np.cos(np.radians(hi))), float(np.cos(np.radians(lo)))
 
 
 def pairs(instance: Instance, positions: np.ndarray, angle_deg) -> Pairs:
@@ -65,15 +74,16 @@ def pairs(instance: Instance, positions: np.ndarray, angle_deg) -> Pairs:
     faces = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
     d = np.asarray(positions, dtype=np.float64)[views] - instance.mesh.face_centers[faces]
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
-    out = Pairs((float(angle_deg[0]), float(angle_deg[1])), frozen(indptr), frozen(views), frozen(d),
-                np.zeros(len(views), dtype=bool), np.zeros(len(indptr) - 1, dtype=bool))
-    pairable_entries(indptr, d, *out.cosines, out.pairable)
-    out.has_pair[np.unique(faces[out.pairable])] = True
-    frozen(out.pairable), frozen(out.has_pair)
-    if not out.has_pair.any():
-        raise InvalidInputError(f"no two candidates see a face at {out.angle_deg[0]:g}-{out.angle_deg[1]:g} "
-                                "degrees apart: widen the range or add cameras", "triangulation_angle")
-    return out
+    lo, hi = float(angle_deg[0]), float(angle_deg[1])
+    pairable = np.zeros(len(views), dtype=bool)
+    n_pairs = pairable_entries(indptr, d, *_cosines(lo, hi), pairable)
+    has_pair = np.zeros(len(indptr) - 1, dtype=bool)
+    has_pair[faces[pairable]] = True
+    if not has_pair.any():
+        raise InvalidInputError(f"no two candidates see a face at {lo:g}-{hi:g} degrees apart: widen the range "
+                                "or add cameras", "triangulation_angle")
+    return Pairs((lo, hi), frozen(indptr), frozen(views), frozen(faces), frozen(d), frozen(pairable), int(n_pairs),
+                 frozen(has_pair), float(instance.mesh.face_areas[has_pair].sum()), int(has_pair.sum()))
 
 
 class PairCover:
@@ -101,10 +111,10 @@ class PairCover:
         return (self.counts >= self.need) & self.paired
 
     def coverage(self) -> float:
-        """Relative to the faces a plan can cover (:meth:`Pairs.coverable`)."""
+        """Relative to the faces a plan can cover (:attr:`Pairs.has_pair`)."""
         done = self.done
-        return relative_to(*self.p.coverable(self.instance), float(self.instance.mesh.face_areas[done].sum()),
-                           int(done.sum()))
+        return relative_to(self.p.coverable_area, self.p.n_coverable,
+                           float(self.instance.mesh.face_areas[done].sum()), int(done.sum()))
 
 
 def coverage(instance: Instance, p: Pairs, views, k: int) -> float:

@@ -54,8 +54,7 @@ def greedy_k(instance: Instance, rcc: float, k: int, deadline: float | None = No
 
 
 def _greedy_pairs(instance: Instance, rcc: float, k: int, p: Pairs, deadline: float | None) -> list[int]:
-    areas = instance.mesh.face_areas
-    faces = np.repeat(np.arange(len(p.indptr) - 1), np.diff(p.indptr))  # the face of each entry
+    areas, faces = instance.mesh.face_areas, p.faces
     state = PairCover(instance, p, k)
     chosen: list[int] = []
     taken = np.zeros(instance.n_views, dtype=bool)

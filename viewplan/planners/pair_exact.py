@@ -33,17 +33,17 @@ def solve(instance: Instance, p: Pairs, rcc: float, k: int, warm_start: list[int
     n_f, v = len(faces), instance.n_views
     row_of = np.full(instance.mesh.n_faces, -1, dtype=np.int64)
     row_of[faces] = np.arange(n_f)
-    entry_face = row_of[np.repeat(np.arange(len(p.indptr) - 1), np.diff(p.indptr))]
+    entry_face = row_of[p.faces]
     ent = np.flatnonzero(entry_face >= 0)
-    a_ent, b_ent = pairs_in_range(p.indptr, p.dirs, *p.cosines)
     w_ent = np.flatnonzero(p.pairable)  # all in those faces
     n_w = len(w_ent)
+    nnz = len(ent) + 2 * n_f + 4 * n_w + 2 * p.n_pairs
+    left = deadline - time.perf_counter()
+    if nnz > MODEL_NNZ_PER_S * left:  # before the pairs are listed: they alone can take gigabytes
+        return ExactResult([], False, 1, None, {"solver": f"not run: {nnz} non-zeros, {max(left, 0):.1f} s left"})
+    a_ent, b_ent = pairs_in_range(p.indptr, p.dirs, *p.cosines, p.n_pairs)
     w_col = np.full(len(p.views), -1, dtype=np.int64)
     w_col[w_ent] = v + n_f + np.arange(n_w)
-    nnz = len(ent) + 2 * n_f + 4 * n_w + 2 * len(a_ent)
-    left = deadline - time.perf_counter()
-    if nnz > MODEL_NNZ_PER_S * left:
-        return ExactResult([], False, 1, None, {"solver": f"not run: {nnz} non-zeros, {max(left, 0):.1f} s left"})
     need = np.minimum(k, np.diff(p.indptr)[faces]).astype(np.float64)
     full = rcc >= 1.0
     ncol = v + n_f + n_w
@@ -66,7 +66,7 @@ def solve(instance: Instance, p: Pairs, rcc: float, k: int, warm_start: list[int
     ]
     if not full:
         blocks.append((np.zeros(n_f, dtype=np.int64), c, instance.mesh.face_areas[faces],
-                       [required_weight(rcc, p.coverable(instance)[0])], [inf]))
+                       [required_weight(rcc, p.coverable_area)], [inf]))
     offset, rows = 0, []
     for b in blocks:
         rows.append(b[0] + offset)
