@@ -31,3 +31,9 @@ def check_triangulation_angle(value) -> tuple[float, float]:
     if not (0 <= lo < hi <= 180):
         raise InvalidInputError("must be MIN,MAX degrees with 0 <= MIN < MAX <= 180", "triangulation_angle")
     return lo, hi
+
+
+def check_pair_views(views_per_face: int) -> None:
+    """A triangulation range needs two views per face or more."""
+    if views_per_face < 2:
+        raise InvalidInputError("needs views_per_face of 2 or more (a pair of views per face)", "triangulation_angle")

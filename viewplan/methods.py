@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 
 from . import planners, registry
+from .checks import check_pair_views
 from .coverage import Instance
 from .errors import InvalidInputError
 from .pairs import Pairs
@@ -30,8 +31,8 @@ def plan(instance: Instance, method: str = "greedy", rcc: float = 1.0, time_limi
     m, _ = registry.parse(method)
     rcc = registry.check_rcc(rcc)
     registry.check_views_per_face(m, views_per_face)
-    if pairs is not None and views_per_face < 2:
-        raise InvalidInputError("needs views_per_face of 2 or more (a pair of views per face)", "triangulation_angle")
+    if pairs is not None:
+        check_pair_views(views_per_face)
     return run(instance, m, method, rcc, time_limit, prune_views, beam_width, progress, views_per_face,
                pairs, **agent_options)
 

@@ -22,7 +22,7 @@ from .cameras import (
     MAX_YFOV_DEG,
     MIN_YFOV_DEG,
 )
-from .checks import check_triangulation_angle, is_finite, is_int
+from .checks import check_pair_views, check_triangulation_angle, is_finite, is_int
 from .errors import InvalidInputError
 from .optics import parse_camera
 from .rules import Settings
@@ -110,7 +110,8 @@ class JobSpec:
     #: best only. Faces seen by fewer candidates need all of them (the plan's trace counts them).
     views_per_face: int = _opt(1, "views each face needs (greedy, exact, best)")
     #: With ``views_per_face`` >= 2, two of a face's views must meet at the face at an angle in this
-    #: range (photogrammetry: 5-15 degrees); faces no two candidates triangulate need their views alone.
+    #: range (photogrammetry: 5-15 degrees); faces no two candidates triangulate cannot be covered,
+    #: and coverage is of the others (the plan's trace counts them).
     triangulation_angle: tuple | None = _opt(None, "angle MIN,MAX between two of a face's views, at the face "
                                              "(unset: any)", "degrees")
     #: ``best``: states kept per depth by its beam search over λ sequences.
@@ -179,9 +180,8 @@ class JobSpec:
             registry.check_views_per_face(method, self.views_per_face)
         if self.triangulation_angle is not None:
             object.__setattr__(self, "triangulation_angle", check_triangulation_angle(self.triangulation_angle))
-            if not self.visibility_only and self.views_per_face < 2:
-                raise InvalidInputError("needs views_per_face of 2 or more (a pair of views per face)",
-                                        "triangulation_angle")
+            if not self.visibility_only:
+                check_pair_views(self.views_per_face)
         if not (is_int(self.beam_width) and 1 <= self.beam_width <= 1024):
             raise InvalidInputError(f"must be an integer in [1, 1024], got {self.beam_width!r}", "beam_width")
         if not (is_int(self.seed) and 0 <= self.seed < 2**63):
