@@ -352,10 +352,10 @@ def test_a_dji_wpml_mission_holds_the_views_above_the_take_off_point(tmp_path):
 @pytest.mark.parametrize("through", [((-4.0, 0, 0), (4.0, 0, 0)), ((-3.0, 1.0, 2.9), (3.0, -1.0, -2.9)),
                                      ((0, 0, -4.0), (0.2, 0, 4.0))])
 def test_a_leg_through_a_thick_solid_is_routed_out_of_it(through):
-    from viewplan.clearance import route
+    from viewplan.clearance import Surface, route
 
     m = vm.from_trimesh(trimesh.creation.box(extents=(4.0, 4.0, 4.0)))  # deeper inside than the clearance
-    path = route(np.array(through), m, 0.5)
+    path = route(np.array(through), Surface(m), 0.5)
     dist = independent_distance(dense(path, 0.5 / 40), m)
     assert dist.min() >= 0.5 * (1 - 1 / 16) - 1e-9 and np.allclose(path[[0, -1]], through)
 

@@ -8,6 +8,8 @@ losing exactness: a triangle is at least its centroid's distance less its circum
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from .mesh import Mesh
@@ -48,33 +50,48 @@ def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndar
 
 def surface_distance(points, mesh: Mesh) -> np.ndarray:
     """(m,) distance from each of (m, 3) ``points`` to the nearest point of ``mesh``'s surface."""
-    return nearest(points, mesh)[1]
+    return Surface(mesh).nearest(points)[1]
 
 
-def nearest(points, mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(m, 3) nearest point of ``mesh``'s surface to each of (m, 3) ``points``, (m,) its distance and
-    (m,) int64 the face it lies on."""
-    from scipy.spatial import cKDTree  # here: a JobSpec (which reads the scene) loads no scipy
+class Surface:
+    """A mesh's faces indexed for closest-point queries: built once, queried as often as needed (the
+    routing of a tour's legs asks thousands of times)."""
 
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    tri = mesh.vertices[mesh.faces]
-    centers = tri.mean(axis=1)
-    reach = float(np.linalg.norm(tri - centers[:, None], axis=2).max())
-    tree = cKDTree(centers)
-    k = min(8, len(centers))
-    _, near = tree.query(points, k=k)
-    near = np.asarray(near).reshape(len(points), k)
-    # every triangle that could be nearer than the k nearest centroids' triangles: its centroid
-    # within their distance plus the largest reach
-    upper = _distances(np.repeat(points, k, axis=0), tri[near.ravel()])[1].reshape(len(points), k).min(axis=1)
-    cand = tree.query_ball_point(points, upper + reach)
-    counts = np.array([len(c) for c in cand])
-    faces = np.concatenate([np.asarray(c, dtype=np.int64) for c in cand] + [near.ravel()])
-    owner = np.concatenate([np.repeat(np.arange(len(points)), counts), np.repeat(np.arange(len(points)), k)])
-    closest, d = _distances(points[owner], tri[faces])
-    order = np.lexsort((d, owner))  # each point's nearest first
-    first = order[np.searchsorted(owner[order], np.arange(len(points)))]
-    return closest[first], d[first], faces[first]
+    def __init__(self, mesh: Mesh):
+        from scipy.spatial import cKDTree  # here: a JobSpec (which reads the scene) loads no scipy
+
+        self.mesh = mesh
+        self.tri = mesh.vertices[mesh.faces]
+        centers = self.tri.mean(axis=1)
+        self.reach = float(np.linalg.norm(self.tri - centers[:, None], axis=2).max())
+        self.tree = cKDTree(centers)
+
+    @cached_property
+    def side(self) -> int:
+        """:func:`viewplan.solid.orientation`: +1 or -1 for a closed surface (turned out or in), 0 when open."""
+        from .solid import orientation
+
+        return orientation(self.mesh)
+
+    def nearest(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(m, 3) nearest point of the surface to each of (m, 3) ``points``, (m,) its distance and
+        (m,) int64 the face it lies on."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        tri, tree = self.tri, self.tree
+        k = min(8, len(tri))
+        _, near = tree.query(points, k=k)
+        near = np.asarray(near).reshape(len(points), k)
+        # every triangle that could be nearer than the k nearest centroids' triangles: its centroid
+        # within their distance plus the largest reach
+        upper = _distances(np.repeat(points, k, axis=0), tri[near.ravel()])[1].reshape(len(points), k).min(axis=1)
+        cand = tree.query_ball_point(points, upper + self.reach)
+        counts = np.array([len(c) for c in cand])
+        faces = np.concatenate([np.asarray(c, dtype=np.int64) for c in cand] + [near.ravel()])
+        owner = np.concatenate([np.repeat(np.arange(len(points)), counts), np.repeat(np.arange(len(points)), k)])
+        closest, d = _distances(points[owner], tri[faces])
+        order = np.lexsort((d, owner))  # each point's nearest first
+        first = order[np.searchsorted(owner[order], np.arange(len(points)))]
+        return closest[first], d[first], faces[first]
 
 
 def _distances(p: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,28 +120,25 @@ def path_points(path, spacing: float, limit: int = 20_000) -> np.ndarray:
 #: half that spacing more: the distance to the surface changes no faster than a point moves, so
 #: every point between two samples then keeps the clearance.
 ROUTE_SPACING = 0.125
-#: Detour points a routed leg may gain; a leg that needs more is left as it is (and reported).
+#: Detour points a routed leg may gain; a leg that needs more keeps those it got (and is reported).
 ROUTE_MAX_POINTS = 32
 
 
-def route(path, mesh: Mesh, clearance: float) -> np.ndarray:
+def route(path, surface: Surface, clearance: float) -> np.ndarray:
     """(k', 3) the polyline ``path`` (k, 3) with detour points inserted until it keeps ``clearance``
     from the surface and stays out of a closed mesh: the worst sample is lifted out along the way
     from its nearest surface point to twice the clearance (and pushed out from the mesh's centre
     while that is still too near). The end points stay; next to one nearer than the clearance (a
     take-off point on the ground), the leg need only climb away from it at half a unit per unit."""
-    from .solid import orientation
-
     path = np.asarray(path, dtype=np.float64)
     spacing = ROUTE_SPACING * clearance
     need = clearance + 0.5 * spacing
-    center, radius = mesh.bounding_sphere
-    side = orientation(mesh)  # +1 or -1 for a closed surface (turned out or in), 0 when open
+    center, radius = surface.mesh.bounding_sphere
     ends = path[[0, -1]]
-    at_ends = surface_distance(ends, mesh)
+    at_ends = surface.nearest(ends)[1]
     for _ in range(ROUTE_MAX_POINTS):
         pts, seg = _samples(path, spacing)
-        signed, out = _signed(pts, mesh, side)
+        signed, out = _signed(pts, surface)
         ramp = (at_ends[None] + 0.5 * np.linalg.norm(pts[:, None] - ends[None], axis=2)).min(axis=1)
         short = signed < np.minimum(need, ramp) * (1 - 1e-12)
         if not short.any():
@@ -133,7 +147,7 @@ def route(path, mesh: Mesh, clearance: float) -> np.ndarray:
         k = int(seg[i])
         up = _across(path[k + 1] - path[k], out[i], pts[i] - center)
         lifted = pts[i] + (need - signed[i] + clearance) * up
-        while _signed(lifted[None], mesh, side)[0][0] < 1.5 * need and np.linalg.norm(lifted - center) <= radius + need:
+        while _signed(lifted[None], surface)[0][0] < 1.5 * need and np.linalg.norm(lifted - center) <= radius + need:
             lifted = lifted + clearance * up  # on along the same way: out of the bounding sphere at worst
         path = np.insert(path, k + 1, lifted, axis=0)
     return path
@@ -151,11 +165,12 @@ def _across(along: np.ndarray, *preferred: np.ndarray) -> np.ndarray:
     raise AssertionError("unreachable: a coordinate axis is never parallel to its least component")
 
 
-def _signed(pts: np.ndarray, mesh: Mesh, side: int) -> tuple[np.ndarray, np.ndarray]:
+def _signed(pts: np.ndarray, surface: Surface) -> tuple[np.ndarray, np.ndarray]:
     """(m,) distance to the surface, negative inside a closed mesh, and (m, 3) the unit direction
     out of the surface at the nearest point (towards the point outside, away from it inside). The
     side is the nearest face's: right wherever that point lies on the face or on an edge."""
-    near, dist, face = nearest(pts, mesh)
+    near, dist, face = surface.nearest(pts)
+    mesh, side = surface.mesh, surface.side
     normal = mesh.face_normals[face] * (side or 1)
     away = pts - near
     if side:

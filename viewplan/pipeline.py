@@ -19,7 +19,7 @@ from . import cameras as vc
 from . import mesh as vm
 from . import scene
 from . import visibility as vv
-from .clearance import path_points, route, surface_distance
+from .clearance import Surface, path_points, route
 from .coverage import Instance
 from .errors import Cancelled, InvalidInputError
 from .optics import parse_camera
@@ -104,14 +104,15 @@ def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
     come nearer than the limit."""
     center, radius = vis.mesh.bounding_sphere
     sphere = Sphere(center, max(0.0, radius + spec.tour_margin))
-    around = None if spec.min_clearance is None else partial(route, mesh=vis.mesh, clearance=spec.min_clearance)
+    surface = None if spec.min_clearance is None else Surface(vis.mesh)
+    around = None if surface is None else partial(route, surface=surface, clearance=spec.min_clearance)
     out = plan_tour(plan.views, vis.cameras.position, sphere, spec.tour_start, spec.tour_closed,
                     spec.max_flight_length, spec.max_waypoints, around)
-    if spec.min_clearance is not None:
+    if surface is not None:
         near = []
         for k, leg in enumerate(out.legs):
             pts = path_points(leg["path"], 0.5 * spec.min_clearance)
-            leg["clearance"] = float(surface_distance(pts, vis.mesh).min())
+            leg["clearance"] = float(surface.nearest(pts)[1].min())
             if leg["clearance"] < spec.min_clearance:
                 near.append(k)
         if near:
