@@ -16,20 +16,18 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # as in the run's Ray workers
 
-from viewplan import JobSpec, pipeline  # noqa: E402
+from viewplan import JobSpec, pipeline, registry  # noqa: E402
 from viewplan.planners import greedy  # noqa: E402
 from viewplan.report.experiments import expand, load_results, paper_rcc, write_results  # noqa: E402
 from viewplan.rl import planning  # noqa: E402
-from viewplan.rl.plots import value_scatter, value_summary, write_value_scatter  # noqa: E402
+from viewplan.rl.plots import FIGURE6_AGENTS, value_scatter, value_summary, write_value_scatter  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-AGENTS = ("sarsa", "watkins-q", "td")
-SHOWN = ("sarsa", "td")  # in Figure 6, as the paper shows them
 
 
 def retrain(path: Path, record, name: str):
-    """One agent as the run trained it: (its Figure 6 scatter, paper-protocol views, greedy views from
-    the start that plan chose)."""
+    """One agent as the run trained it: (its Figure 6 scatter, or None for an agent the figure does not
+    show; paper-protocol views; greedy views from the start that plan chose)."""
     rcc = paper_rcc(path, 1.0)
     vis = pipeline.visibility(JobSpec(mesh=path, cameras=f"sphere:{record.candidates}", width=320, height=240,
                                       visibility=record.visibility))
@@ -37,7 +35,7 @@ def retrain(path: Path, record, name: str):
     agent, _ = planning.train(inst, name, rcc, episodes=record.episodes, seed=0, time_limit=1e7)
     views, _, _ = planning.policy_plan(agent, "value")  # the paper's protocol
     from_start = len(greedy.multistart(inst, rcc, [views[0]])[0].chosen)
-    return value_scatter(agent), len(views), from_start
+    return value_scatter(agent) if name in FIGURE6_AGENTS else None, len(views), from_start
 
 
 def main(argv=None) -> int:
@@ -49,10 +47,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     records = load_results(args.results)
     by_name = {r.name: r for r in records}
-    paths = [p for p in expand(args.meshes) if p.stem in by_name and (
-        set(by_name[p.stem].greedy_from_policy_start) != set(AGENTS) or set(by_name[p.stem].fig6) != set(SHOWN))]
+    paths = [p for p in expand(args.meshes) if p.stem in by_name
+             and (set(by_name[p.stem].greedy_from_policy_start) != set(registry.AGENTS)
+                  or set(by_name[p.stem].fig6) != set(FIGURE6_AGENTS))]
     # longest training first, so the slowest mesh does not start last
-    tasks = sorted(((p, a) for p in paths for a in AGENTS),
+    tasks = sorted(((p, a) for p in paths for a in registry.AGENTS),
                    key=lambda t: -by_name[t[0].stem].seconds.get(f"{t[1]}:paper", 0))
     done: dict[str, dict] = {p.stem: {} for p in paths}
     failed = 0
@@ -69,12 +68,12 @@ def main(argv=None) -> int:
                   f"(committed run: {want}) {'reproduced' if ok else 'NOT reproduced'}; greedy from its "
                   f"start {from_start}", flush=True)
             done[path.stem][name] = (scatter, from_start) if ok else None
-            if len(done[path.stem]) == len(AGENTS) and all(done[path.stem].values()):
+            if len(done[path.stem]) == len(registry.AGENTS) and all(done[path.stem].values()):
                 got = done.pop(path.stem)
-                write_value_scatter({a: got[a][0] for a in SHOWN}, args.out / f"{path.stem}_fig6.png",
+                write_value_scatter({a: got[a][0] for a in FIGURE6_AGENTS}, args.out / f"{path.stem}_fig6.png",
                                     title=f"{path.stem}: estimated against actual return")
-                r.greedy_from_policy_start = {a: got[a][1] for a in AGENTS}
-                r.fig6 = {a: value_summary(got[a][0]) for a in SHOWN}
+                r.greedy_from_policy_start = {a: got[a][1] for a in registry.AGENTS}
+                r.fig6 = {a: value_summary(got[a][0]) for a in FIGURE6_AGENTS}
                 write_results(args.results.parent, records)
     return 1 if failed else 0
 

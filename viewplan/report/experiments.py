@@ -17,7 +17,7 @@ from .. import methods as vmethods
 from .. import pipeline, registry, viewer
 from ..errors import ViewplanError
 from ..planners import greedy
-from ..rl.plots import value_scatter, value_summary, write_value_scatter
+from ..rl.plots import FIGURE6_AGENTS, value_scatter, value_summary, write_value_scatter
 from . import pictures
 from .settings import ReportSpec, split_method
 
@@ -148,7 +148,7 @@ def figure6(agents: dict) -> dict:
     scatter`` out."""
     if not agents:
         return {}
-    shown = {name: agents[m] for m in agents for name in ("sarsa", "td") if split_method(m)[0] == name}
+    shown = {name: agents[m] for m in agents for name in FIGURE6_AGENTS if split_method(m)[0] == name}
     if not shown:
         first = next(iter(agents))
         shown = {split_method(first)[0]: agents[first]}

@@ -43,6 +43,10 @@ def value_scatter(agent) -> dict:
             "best": [(-float(shortest), value[c]) for c, n in lengths.items() if n == shortest]}
 
 
+#: The agents Figure 6 shows, as the paper does (SARSA on its cat, TD on its duck).
+FIGURE6_AGENTS = ("sarsa", "td")
+
+
 def value_summary(scatter: dict) -> dict:
     """What Figure 6 shows of one agent, as numbers (``results.json``'s ``fig6``): the views of the
     rollout from the start it chose and from the best starts, the states and starts drawn, and the
