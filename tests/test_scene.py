@@ -209,13 +209,19 @@ def dense(path, step) -> np.ndarray:
                            for a, b in zip(path[:-1], path[1:], strict=True)])
 
 
-def test_legs_through_the_object_are_routed_around_it_and_keep_the_clearance(tmp_path):
-    m = tower(up_axis=2)  # x and y in [-0.5, 0.5], z in [0, 3]
+def rings_round_the_tower() -> tuple[vm.Mesh, vc.Cameras]:
+    """The tower (x and y in [-0.5, 0.5], z in [0, 3]) and two rings of 6 cameras 1.6 from its axis:
+    straight legs between opposite cameras pass through it."""
+    m = tower(up_axis=2)
     ring = [(np.cos(t), np.sin(t)) for t in np.linspace(0, 2 * np.pi, 6, endpoint=False)]
     pos = np.array([(1.6 * x, 1.6 * y, z) for z in (0.8, 2.2) for x, y in ring])
     look = np.array([0.0, 0.0, 1.5]) - pos
-    every = vc.make(pos, look / np.linalg.norm(look, axis=1, keepdims=True), yfov=np.radians(60), znear=0.01,
-                    zfar=20.0, width=48, height=36)
+    return m, vc.make(pos, look / np.linalg.norm(look, axis=1, keepdims=True), yfov=np.radians(60), znear=0.01,
+                      zfar=20.0, width=48, height=36)
+
+
+def test_legs_through_the_object_are_routed_around_it_and_keep_the_clearance(tmp_path):
+    m, every = rings_round_the_tower()
     spec = JobSpec(mesh=m, cameras=every, width=48, height=36, min_clearance=0.5, tour_margin=-1.5, rcc=1.0,
                    tour=True, cache_dir=str(tmp_path))  # a sphere well inside the tower: it routes nothing
     d = pipeline.run(spec).to_dict()
@@ -231,6 +237,17 @@ def test_legs_through_the_object_are_routed_around_it_and_keep_the_clearance(tmp
         assert leg["clearance"] >= 0.5 - 1e-9
     assert not any("nearer the surface" in t for t in d["trace"])
     assert d["tour_length"] == pytest.approx(sum(leg["length"] for leg in d["legs"]))
+
+
+def test_flights_are_split_by_the_routed_lengths(tmp_path):
+    m, every = rings_round_the_tower()
+    spec = JobSpec(mesh=m, cameras=every, width=48, height=36, min_clearance=0.5, tour_margin=-1.5, rcc=1.0,
+                   tour_start=(3.0, 0.0, 0.2), max_flight_length=11.0, cache_dir=str(tmp_path))
+    d = pipeline.run(spec).to_dict()
+    for k, flight in enumerate(d["flights"], start=1):  # split by the straight legs, one is over 11.7
+        legs = [leg for leg in d["legs"] if leg["flight"] == k]
+        assert flight["length"] == pytest.approx(sum(leg["length"] for leg in legs)) and flight["length"] <= 11.0
+    assert any(len(leg["path"]) > 2 for leg in d["legs"])
 
 
 def test_the_service_plans_in_the_scene_frame_of_the_uploaded_file(tmp_path):

@@ -357,8 +357,8 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
         not counted), as flight apps limit a mission.
     route : callable or None
         Reroutes a leg's (k, 3) path (around the surface, :func:`viewplan.clearance.route`). Legs are
-        rerouted as the tour takes them, and the order and flights are planned again with the
-        rerouted lengths until every leg flown has been rerouted.
+        rerouted as the tour takes them, and the order and flights are planned again whenever that
+        changed a length, until every leg flown has been rerouted.
 
     Raises
     ------
@@ -376,13 +376,17 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
     d = distance_matrix(pts, sphere)
     label = (lambda i: "start" if i == 0 else views[i - 1]) if given else (lambda i: views[i])
     routed: dict[tuple[int, int], np.ndarray] = {}
+    changed = [0]  # legs whose rerouted length differs from the matrix's
 
     def leg(a: int, b: int) -> np.ndarray:
         key = (min(a, b), max(a, b))
         if key not in routed:
             path = leg_path(pts[key[0]], pts[key[1]], sphere)
             routed[key] = path if route is None else route(path)
-            d[a, b] = d[b, a] = path_length(routed[key])
+            length = path_length(routed[key])
+            if length != d[a, b]:
+                d[a, b] = d[b, a] = length
+                changed[0] += 1
         return routed[key] if a <= b else routed[key][::-1]
 
     def legs_of(node_orders):
@@ -408,10 +412,10 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
             if out_back[worst] > budget * (1 + 1e-12):
                 raise InvalidInputError(f"must be at least {out_back[worst]:.6g} mesh units: the out-and-back "
                                         f"flight to view {label(worst)} is that long", "max_flight_length")
-            before = len(routed)
+            before = changed[0]
             groups = split_flights(d, budget, cap) or [[0]]
             legs, order = legs_of(groups)
-            if len(routed) > before and route is not None:
+            if changed[0] > before:
                 continue  # lengths changed: plan the flights again
             most = max(_waypoints_per_flight(legs).values(), default=0)
             if max_waypoints is None or most <= max_waypoints:
@@ -426,9 +430,9 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
                    for k, g in enumerate(groups)]
     else:
         while True:
-            before = len(routed)
+            before = changed[0]
             legs, order = legs_of([solve(d, closed)])
-            if len(routed) == before or route is None:
+            if changed[0] == before:
                 break
     return Tour(order=order, tour_length=float(sum(leg["length"] for leg in legs)), closed=closed,
                 start=start_pt.tolist(), legs=legs, sphere=sphere, flights=flights,
