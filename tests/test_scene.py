@@ -173,7 +173,7 @@ def test_the_nearest_face_is_found_beyond_the_nearest_centroids():
 
 
 def test_candidates_near_the_surface_are_dropped_and_legs_report_their_clearance(tmp_path):
-    from viewplan.clearance import path_points, surface_distance
+    from viewplan.clearance import surface_distance
 
     m = tower(up_axis=2)  # x and y in [-0.5, 0.5], z in [0, 3]
     standoff = [0.3, 0.5, 1.0, 2.0, 0.4, 1.5, 1.0, 2.5]
@@ -189,11 +189,9 @@ def test_candidates_near_the_surface_are_dropped_and_legs_report_their_clearance
     assert result.scene["dropped"] == {"clearance": int(near.sum())}
     assert np.all(surface_distance(result.visibility.cameras.position, m) >= 0.6)
     d = result.to_dict()
-    for leg in d["legs"]:  # each leg's nearest approach, sampled at a third of the limit here, independently
-        pts = path_points(leg["path"], 0.2)
-        assert leg["clearance"] == pytest.approx(surface_distance(pts, m).min(), abs=0.1)
-    below = [k for k, leg in enumerate(d["legs"]) if leg["clearance"] < 0.6]
-    assert any(f"legs {below}" in t for t in d["trace"]) == bool(below)
+    for leg in d["legs"]:  # each leg's exact nearest approach, against trimesh on points 0.005 apart
+        sampled = independent_distance(dense(leg["path"], 0.005), m).min()
+        assert sampled - 0.005 <= leg["clearance"] <= sampled + 1e-9 and leg["clearance"] >= 0.6 - 1e-9
 
 
 def independent_distance(points, m: vm.Mesh) -> np.ndarray:
@@ -207,47 +205,6 @@ def dense(path, step) -> np.ndarray:
     path = np.asarray(path, float)
     return np.concatenate([a + (b - a) * np.linspace(0, 1, max(2, int(np.linalg.norm(b - a) / step) + 2))[:, None]
                            for a, b in zip(path[:-1], path[1:], strict=True)])
-
-
-def rings_round_the_tower() -> tuple[vm.Mesh, vc.Cameras]:
-    """The tower (x and y in [-0.5, 0.5], z in [0, 3]) and two rings of 6 cameras 1.6 from its axis:
-    straight legs between opposite cameras pass through it."""
-    m = tower(up_axis=2)
-    ring = [(np.cos(t), np.sin(t)) for t in np.linspace(0, 2 * np.pi, 6, endpoint=False)]
-    pos = np.array([(1.6 * x, 1.6 * y, z) for z in (0.8, 2.2) for x, y in ring])
-    look = np.array([0.0, 0.0, 1.5]) - pos
-    return m, vc.make(pos, look / np.linalg.norm(look, axis=1, keepdims=True), yfov=np.radians(60), znear=0.01,
-                      zfar=20.0, width=48, height=36)
-
-
-def test_legs_through_the_object_are_routed_around_it_and_keep_the_clearance(tmp_path):
-    m, every = rings_round_the_tower()
-    spec = JobSpec(mesh=m, cameras=every, width=48, height=36, min_clearance=0.5, tour_margin=-1.5, rcc=1.0,
-                   tour=True, cache_dir=str(tmp_path))  # a sphere well inside the tower: it routes nothing
-    d = pipeline.run(spec).to_dict()
-    straight = [leg for leg in d["legs"] if len(leg["path"]) == 2]
-    assert len(straight) < len(d["legs"])  # some legs needed detours
-    for leg in d["legs"]:
-        ends = np.asarray(leg["path"])[[0, -1]]
-        assert np.all(independent_distance(ends, m) >= 0.5)  # the views keep it
-        pts = dense(leg["path"], 0.5 / 40)
-        dist = independent_distance(pts, m)
-        # between the samples the route checks (1/8 of the clearance apart) it can dip by 1/16 at most
-        assert dist.min() >= 0.5 * (1 - 1 / 16) - 1e-9, leg
-        assert leg["clearance"] >= 0.5 - 1e-9
-    assert not any("nearer the surface" in t for t in d["trace"])
-    assert d["tour_length"] == pytest.approx(sum(leg["length"] for leg in d["legs"]))
-
-
-def test_flights_are_split_by_the_routed_lengths(tmp_path):
-    m, every = rings_round_the_tower()
-    spec = JobSpec(mesh=m, cameras=every, width=48, height=36, min_clearance=0.5, tour_margin=-1.5, rcc=1.0,
-                   tour_start=(3.0, 0.0, 0.2), max_flight_length=11.0, cache_dir=str(tmp_path))
-    d = pipeline.run(spec).to_dict()
-    for k, flight in enumerate(d["flights"], start=1):  # split by the straight legs, one is over 11.7
-        legs = [leg for leg in d["legs"] if leg["flight"] == k]
-        assert flight["length"] == pytest.approx(sum(leg["length"] for leg in legs)) and flight["length"] <= 11.0
-    assert any(len(leg["path"]) > 2 for leg in d["legs"])
 
 
 def test_the_service_plans_in_the_scene_frame_of_the_uploaded_file(tmp_path):
@@ -275,7 +232,7 @@ def test_the_service_plans_in_the_scene_frame_of_the_uploaded_file(tmp_path):
 def tower_mission(tmp_path) -> tuple[JobSpec, dict]:
     """A tour of orbit views over the tower, which stands on the ground at height 0 along +y."""
     spec = JobSpec(mesh=str(tower_file(tmp_path)), cameras="orbit:2x8", width=48, height=36, ground="auto",
-                   rcc=0.95, tour_start=(4.0, 0.0, 0.0), cache_dir=str(tmp_path / "cache"))
+                   rcc=0.95, min_clearance=0.3, tour_start=(4.0, 0.0, 0.0), cache_dir=str(tmp_path / "cache"))
     return spec, pipeline.run(spec).to_dict()
 
 
@@ -366,17 +323,6 @@ def test_a_dji_wpml_mission_holds_the_views_above_the_take_off_point(tmp_path):
         waypoints.write(free, "wpml", tmp_path / "free.kmz", origin=(47.0, 8.0, 400.0))
 
 
-@pytest.mark.parametrize("through", [((-4.0, 0, 0), (4.0, 0, 0)), ((-3.0, 1.0, 2.9), (3.0, -1.0, -2.9)),
-                                     ((0, 0, -4.0), (0.2, 0, 4.0))])
-def test_a_leg_through_a_thick_solid_is_routed_out_of_it(through):
-    from viewplan.clearance import Surface, route
-
-    m = vm.from_trimesh(trimesh.creation.box(extents=(4.0, 4.0, 4.0)))  # deeper inside than the clearance
-    path = route(np.array(through), Surface(m), 0.5)
-    dist = independent_distance(dense(path, 0.5 / 40), m)
-    assert dist.min() >= 0.5 * (1 - 1 / 16) - 1e-9 and np.allclose(path[[0, -1]], through)
-
-
 BUNNY = Path(__file__).resolve().parents[2] / "shared" / "meshes" / "bunny.ply"
 
 
@@ -400,8 +346,8 @@ def test_the_flight_docs_bunny_on_its_ground_keeps_the_gimbal_the_floor_and_the_
     pitch = [np.degrees(np.arcsin(np.clip(p["forward"][1], -1, 1))) for p in poses]
     assert all(-90 - 1e-9 <= x <= 30 + 1e-9 for x in pitch)
     assert np.all(independent_distance(np.array([p["position"] for p in poses]), m) >= clearance)
-    pts = np.concatenate([dense(leg["path"], clearance / 4) for leg in d["legs"]])
-    assert independent_distance(pts, m).min() >= clearance * (1 - 1 / 16)
+    pts = np.concatenate([dense(leg["path"], clearance / 8) for leg in d["legs"]])
+    assert independent_distance(pts, m).min() >= clearance * (1 - 1e-6)
     files = waypoints.write(d, "mavlink", tmp_path / "bunny.mavlink", origin=(47.3769, 8.5417, 408), unit_m=100)
     for f in files:
         loader = mavwp.MAVWPLoader()

@@ -40,6 +40,15 @@ class ModelFileError(InvalidInputError):
         super().__init__(message, field)
 
 
+class FlightError(InvalidInputError):
+    """A flight that cannot be flown safely: a leg no planner joins within the scene's limits, or a
+    waypoint nearer the object or lower than they allow. The service fails such a job with
+    FAILED_PRECONDITION; the CLI exits 2."""
+
+    def __init__(self, message: str, field: str = "tour"):
+        super().__init__(message, field)
+
+
 class RenderError(ViewplanError):
     """The OpenGL back end could not be created or failed while rendering."""
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,6 @@ from . import cameras as vc
 from . import mesh as vm
 from . import scene
 from . import visibility as vv
-from .clearance import Surface, path_points, route
 from .coverage import Instance
 from .errors import Cancelled, InvalidInputError
 from .optics import parse_camera
@@ -98,27 +96,38 @@ def view_poses(cams: vc.Cameras, views) -> list[dict]:
 
 
 def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
-    """The plan's views in flying order (and flights), with the spec's tour options; with
-    ``min_clearance`` legs are routed around the surface (:func:`viewplan.clearance.route`), each
-    records its nearest approach (``clearance``), and the plan's trace names the legs that still
-    come nearer than the limit."""
-    center, radius = vis.mesh.bounding_sphere
-    sphere = Sphere(center, max(0.0, radius + spec.tour_margin))
-    surface = None if spec.min_clearance is None else Surface(vis.mesh)
-    around = None if surface is None else partial(route, surface=surface, clearance=spec.min_clearance)
-    out = plan_tour(plan.views, vis.cameras.position, sphere, spec.tour_start, spec.tour_closed,
-                    spec.max_flight_length, spec.max_waypoints, around)
-    if surface is not None:
-        near = []
-        for k, leg in enumerate(out.legs):
-            pts = path_points(leg["path"], 0.5 * spec.min_clearance)
-            leg["clearance"] = float(surface.nearest(pts)[1].min())
-            if leg["clearance"] < spec.min_clearance:
-                near.append(k)
-        if near:
-            plan.trace.append(f"{len(near)} legs pass nearer the surface than min_clearance "
-                              f"{spec.min_clearance:g} (legs {near}: next to a take-off point that near, or "
-                              "past the detours a leg may take; raise tour_margin to route them wider)")
+    """The plan's views in flying order (and flights), with the spec's tour options.
+
+    An object in free space (no ground, no ``min_clearance``) is flown around its safety sphere. In a
+    scene (a ground or a clearance) legs are planned collision-free (:mod:`viewplan.motion`): at least
+    ``min_clearance`` from the surface (``min_altitude`` where it is unset), above the ground plus
+    ``min_altitude``; each leg records its exact least distance to the surface (``clearance``).
+
+    Raises
+    ------
+    FlightError
+        A leg that cannot be flown within the scene's limits (the CLI exits 2, a job fails with
+        FAILED_PRECONDITION).
+    """
+    frame = scene_frame(spec, vis.mesh)
+    if frame.floor is None and spec.min_clearance is None:
+        center, radius = vis.mesh.bounding_sphere
+        space = Sphere(center, max(0.0, radius + spec.tour_margin))
+        return plan_tour(plan.views, vis.cameras.position, space, spec.tour_start, spec.tour_closed,
+                         spec.max_flight_length, spec.max_waypoints)
+    from .motion import FlightLegs, Scene
+
+    clearance = spec.min_clearance if spec.min_clearance is not None else frame.min_altitude
+    if not clearance > 0:
+        raise InvalidInputError("a tour over a ground needs a distance to keep from the object: set min_clearance "
+                                "(or a positive min_altitude)", "min_clearance")
+    ceiling = None if spec.max_altitude is None else frame.ground + spec.max_altitude
+    flight = Scene(vis.mesh, float(clearance), tuple(float(x) for x in frame.vector), frame.floor, ceiling)
+    out = plan_tour(plan.views, vis.cameras.position, FlightLegs(flight), spec.tour_start, spec.tour_closed,
+                    spec.max_flight_length, spec.max_waypoints)
+    for leg in out.legs:
+        path = np.asarray(leg["path"])
+        leg["clearance"] = min(flight.distance(a, b) for a, b in zip(path[:-1], path[1:], strict=True))
     return out
 
 

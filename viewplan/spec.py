@@ -85,9 +85,11 @@ class JobSpec:
     gimbal_pitch: tuple | None = _opt(None, "camera pitch range MIN,MAX above the horizon (unset: -90,30 with a "
                                       "ground, else any)", "degrees")
     #: Candidates nearer the surface than this are dropped before rendering (an exact closest-point
-    #: query); with a tour, each leg's nearest approach is reported (``clearance`` in the plan).
+    #: query); a tour's legs keep it (viewplan.motion), each reporting its nearest approach.
     min_clearance: float | None = _opt(None, "least distance of a camera from the surface (unset: none)",
                                        "mesh units")
+    #: A tour's legs stay at most this high above the ground (needs a ground; unset: no ceiling).
+    max_altitude: float | None = _opt(None, "most height of a flight above the ground (unset: none)", "mesh units")
     #: Rendering processes, one GL context each; ``None``: all cores. The result is the same for any value.
     jobs: int | None = _opt(None, "rendering processes (unset: all cores)")
     method: str = _opt("greedy", "planning method (README: Methods)")
@@ -205,6 +207,14 @@ class JobSpec:
         if not (is_finite(self.min_altitude) and 0 <= self.min_altitude <= MAX_COORD):
             raise InvalidInputError(f"must be a number of mesh units in [0, 1e9], got {self.min_altitude!r}",
                                     "min_altitude")
+        if self.max_altitude is not None and not (is_finite(self.max_altitude) and 0 < self.max_altitude <= MAX_COORD):
+            raise InvalidInputError(f"must be a positive number of mesh units, got {self.max_altitude!r}",
+                                    "max_altitude")
+        if self.max_altitude is not None and self.ground is None:
+            raise InvalidInputError("a ceiling is a height above the ground: set ground too", "max_altitude")
+        if self.max_altitude is not None and self.max_altitude < self.min_altitude:
+            raise InvalidInputError(f"must be at least min_altitude {self.min_altitude:g}, got {self.max_altitude:g}",
+                                    "max_altitude")
         if self.max_waypoints is not None and not (is_int(self.max_waypoints) and 1 <= self.max_waypoints <= 10**6):
             raise InvalidInputError(f"must be an integer in [1, 1000000], got {self.max_waypoints!r}", "max_waypoints")
         if self.min_clearance is not None and not (is_finite(self.min_clearance)

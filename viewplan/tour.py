@@ -31,10 +31,32 @@ ARC_STEP = math.radians(5.0)
 
 @dataclass(frozen=True)
 class Sphere:
-    """The region legs must not enter: centre (3,) and radius (mesh units; 0: no obstacle)."""
+    """The region legs must not enter: centre (3,) and radius (mesh units; 0: no obstacle). The legs
+    of an object in free space; :class:`viewplan.motion.FlightLegs` plans them in a scene."""
 
     center: np.ndarray
     radius: float
+
+    def plan(self, pts: np.ndarray, names: list[str], takeoff: bool = False):
+        """(n, n) leg lengths between ``pts`` (n, 3) and ``path(i, j)``, the (k, 3) polyline flown.
+
+        Raises
+        ------
+        InvalidInputError
+            A point inside the sphere (``tour_margin``).
+        """
+        dist = np.linalg.norm(pts - self.center, axis=1)
+        inside = np.flatnonzero(dist < self.radius)
+        if len(inside):
+            short = self.radius - float(dist.min())
+            raise InvalidInputError(
+                f"{names[int(inside[0])]} lies inside the safety sphere (radius {self.radius:.6g} mesh units about "
+                f"the object's centre); every waypoint must be outside it: lower the margin by more than "
+                f"{short:.6g}", "tour_margin")
+        return distance_matrix(pts, self), lambda i, j: leg_path(pts[i], pts[j], self)
+
+    def to_dict(self) -> dict:
+        return {"safety_sphere": {"center": np.asarray(self.center).tolist(), "radius": self.radius}}
 
 
 def leg_path(p: np.ndarray, q: np.ndarray, sphere: Sphere) -> np.ndarray:
@@ -324,15 +346,14 @@ class Tour:
     closed: bool
     start: list[float]  # (3,) take-off point
     legs: list[dict]  # {"from", "to" (view index or "start"), "length", "path" [[x, y, z], ...], "flight" (from 1)}
-    sphere: Sphere
+    space: Sphere  # or viewplan.motion.FlightLegs: what planned the legs
     flights: list[dict] | None = None  # {"views": [...], "length"} when a flight budget is given
     max_flight_length: float | None = None
     max_waypoints: int | None = None
 
     def to_dict(self) -> dict:
         d = {"order": self.order, "tour_length": self.tour_length, "tour_closed": self.closed,
-             "tour_start": self.start, "legs": self.legs,
-             "safety_sphere": {"center": self.sphere.center.tolist(), "radius": self.sphere.radius}}
+             "tour_start": self.start, "legs": self.legs, **self.space.to_dict()}
         if self.flights is not None:
             d["flights"] = self.flights
             d["max_flight_length"] = self.max_flight_length
@@ -340,12 +361,14 @@ class Tour:
         return d
 
 
-def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: bool = True,
-              max_flight_length: float | None = None, max_waypoints: int | None = None, route=None) -> Tour:
+def plan_tour(views, positions: np.ndarray, space, start=None, closed: bool = True,
+              max_flight_length: float | None = None, max_waypoints: int | None = None) -> Tour:
     """Order the views ``views`` (whose camera positions are ``positions`` (V, 3)) into a tour.
 
     Parameters
     ----------
+    space : Sphere or viewplan.motion.FlightLegs
+        Plans the legs (``space.plan``): around a safety sphere, or collision-free in a scene.
     start : (3,) or None
         Take-off point; ``None``: the first view's position (that view is flown first).
     closed : bool
@@ -355,16 +378,16 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
     max_waypoints : int or None
         ... and each with at most this many waypoints (views and detour points, take-off and landing
         not counted), as flight apps limit a mission.
-    route : callable or None
-        Reroutes a leg's (k, 3) path (around the surface, :func:`viewplan.clearance.route`). Legs are
-        rerouted as the tour takes them, and the order and flights are planned again whenever that
-        changed a length, until every leg flown has been rerouted.
+    The lengths the order is planned with may shrink when a leg is flown (a roadmap path,
+    shortcut): the order and flights are then planned again, until every leg flown has its flown length.
 
     Raises
     ------
     InvalidInputError
         A waypoint inside the safety sphere (``tour_margin``), a flight budget shorter than some
         view's out-and-back (``max_flight_length``), or an open tour with flights (``tour_closed``).
+    FlightError
+        A leg the scene's planner cannot join (:class:`viewplan.motion.FlightLegs`).
     """
     views = [int(v) for v in views]
     if not views:
@@ -372,17 +395,17 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
     given = start is not None
     start_pt = np.asarray(start, float) if given else np.asarray(positions[views[0]], float)
     pts = np.vstack([start_pt, positions[views]]) if given else np.asarray(positions[views], float)
-    _check_outside(pts, views, given, sphere)
-    d = distance_matrix(pts, sphere)
     label = (lambda i: "start" if i == 0 else views[i - 1]) if given else (lambda i: views[i])
+    names = ["the tour start" if label(i) == "start" else f"view {label(i)}" for i in range(len(pts))]
+    d, leg_of = space.plan(pts, names, takeoff=given)
+    d = np.array(d, dtype=float)
     routed: dict[tuple[int, int], np.ndarray] = {}
-    changed = [0]  # legs whose rerouted length differs from the matrix's
+    changed = [0]  # legs whose flown length differs from the matrix's
 
     def leg(a: int, b: int) -> np.ndarray:
         key = (min(a, b), max(a, b))
         if key not in routed:
-            path = leg_path(pts[key[0]], pts[key[1]], sphere)
-            routed[key] = path if route is None else route(path)
+            routed[key] = leg_of(*key)
             length = path_length(routed[key])
             if length != d[a, b]:
                 d[a, b] = d[b, a] = length
@@ -435,7 +458,7 @@ def plan_tour(views, positions: np.ndarray, sphere: Sphere, start=None, closed: 
             if changed[0] == before:
                 break
     return Tour(order=order, tour_length=float(sum(leg["length"] for leg in legs)), closed=closed,
-                start=start_pt.tolist(), legs=legs, sphere=sphere, flights=flights,
+                start=start_pt.tolist(), legs=legs, space=space, flights=flights,
                 max_flight_length=max_flight_length, max_waypoints=max_waypoints)
 
 
@@ -445,15 +468,3 @@ def _waypoints_per_flight(legs: list[dict]) -> dict[int, int]:
     for leg in legs:
         out[leg["flight"]] = out.get(leg["flight"], 0) + len(leg["path"]) - 2 + (leg["to"] != "start")
     return out
-
-
-def _check_outside(pts: np.ndarray, views: list[int], given: bool, sphere: Sphere) -> None:
-    dist = np.linalg.norm(pts - sphere.center, axis=1)
-    inside = np.flatnonzero(dist < sphere.radius)
-    if len(inside):
-        i = int(inside[0])
-        what = "the tour start" if given and i == 0 else f"view {views[i - 1] if given else views[i]}"
-        short = sphere.radius - float(dist.min())
-        raise InvalidInputError(
-            f"{what} lies inside the safety sphere (radius {sphere.radius:.6g} mesh units about the object's "
-            f"centre); every waypoint must be outside it: lower the margin by more than {short:.6g}", "tour_margin")

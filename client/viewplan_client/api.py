@@ -150,7 +150,7 @@ class Client:
                    ground=None, min_altitude: float | None = None, gimbal_pitch=None, camera: str | None = None,
                    gsd_mm: float | None = None, metres_per_unit: float | None = None,
                    min_clearance: float | None = None, max_waypoints: int | None = None,
-                   triangulation_angle=None) -> str:
+                   triangulation_angle=None, max_altitude: float | None = None) -> str:
         """Queue a job. ``None`` leaves a field unset: the server's default applies (documented in
         the proto). ``cameras`` is a generator spec (``sphere:N``), a list of dicts (``position``,
         ``forward`` or ``look_at``, optional ``up``, ``yfov_deg``, ``znear``, ``zfar``), or a
@@ -176,7 +176,7 @@ class Client:
                                       ("up", up), ("ground", None if ground is None else str(ground)),
                                       ("min_altitude", min_altitude), ("camera", camera), ("gsd_mm", gsd_mm),
                                       ("metres_per_unit", metres_per_unit), ("min_clearance", min_clearance),
-                                      ("max_waypoints", max_waypoints))
+                                      ("max_waypoints", max_waypoints), ("max_altitude", max_altitude))
                     if v is not None}
         spec = pb.JobSpec(mesh_id=mesh_id, cameras=camera_spec, intrinsics=intr, prune=prune,
                           visibility_only=visibility_only, tour=tour, tour_start=tour_start or (),

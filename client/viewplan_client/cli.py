@@ -40,7 +40,7 @@ JOB_OPTIONS = {"--method": ("method", str), "--cameras": ("cameras", str), "--wi
                "--up": ("up", str), "--ground": ("ground", str), "--min-altitude": ("min_altitude", float),
                "--gimbal-pitch": ("gimbal_pitch", _numbers), "--min-clearance": ("min_clearance", float),
                "--camera": ("camera", str), "--gsd": ("gsd_mm", float), "--unit": ("metres_per_unit", float),
-               "--max-waypoints": ("max_waypoints", int)}
+               "--max-waypoints": ("max_waypoints", int), "--max-altitude": ("max_altitude", float)}
 
 
 def camera_option(value: str | None):

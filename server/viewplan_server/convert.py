@@ -21,7 +21,7 @@ PROTO_PATHS = {"width": "spec.intrinsics.width", "height": "spec.intrinsics.heig
 _OPTIONAL = ("rcc", "seed", "episodes", "min_pixels", "time_limit", "max_range", "max_incidence_deg",
              "min_resolution", "tour_closed", "tour_margin", "max_flight_length", "beam_width",
              "views_per_face", "min_altitude", "gsd_mm", "metres_per_unit",
-             "min_clearance", "max_waypoints")
+             "min_clearance", "max_waypoints", "max_altitude")
 #: String fields whose empty value means the default.
 _STRINGS = ("method", "visibility", "start", "protocol", "up", "ground", "camera")
 

@@ -7,7 +7,7 @@ import inspect
 
 import grpc
 
-from viewplan.errors import Cancelled, InvalidInputError
+from viewplan.errors import Cancelled, FlightError, InvalidInputError
 
 
 class ServiceError(Exception):
@@ -41,6 +41,8 @@ class BadRequest(ServiceError):
 def status_of(exc: Exception) -> tuple[grpc.StatusCode, str]:
     if isinstance(exc, ServiceError):
         return exc.code, str(exc)
+    if isinstance(exc, FlightError):  # valid input, but no safe flight in this scene
+        return grpc.StatusCode.FAILED_PRECONDITION, str(exc)
     if isinstance(exc, InvalidInputError):
         return grpc.StatusCode.INVALID_ARGUMENT, str(exc)  # the message starts with the field name
     if isinstance(exc, Cancelled):

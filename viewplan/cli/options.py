@@ -16,7 +16,8 @@ VISIBILITY_OPTIONS = ("cameras", "width", "height", "yfov_deg", "camera", "gsd_m
 AGENT_OPTIONS = ("episodes", "seed", "model", "protocol")
 
 
-TOUR_OPTIONS = ("tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length", "max_waypoints")
+TOUR_OPTIONS = ("tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length", "max_waypoints",
+                "max_altitude")
 
 
 SPEC_FIELDS = {f.name: f for f in fields(JobSpec)}

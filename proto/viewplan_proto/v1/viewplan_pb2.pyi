@@ -95,7 +95,7 @@ class Intrinsics(_message.Message):
     def __init__(self, width: _Optional[int] = ..., height: _Optional[int] = ..., yfov_deg: _Optional[float] = ...) -> None: ...
 
 class JobSpec(_message.Message):
-    __slots__ = ("mesh_id", "cameras", "intrinsics", "visibility_only", "method", "rcc", "seed", "episodes", "min_pixels", "time_limit", "prune", "visibility", "max_range", "max_incidence_deg", "min_resolution", "start", "views_per_face", "triangulation_angle", "beam_width", "protocol", "tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length", "up", "ground", "min_altitude", "gimbal_pitch", "camera", "gsd_mm", "metres_per_unit", "min_clearance", "max_waypoints")
+    __slots__ = ("mesh_id", "cameras", "intrinsics", "visibility_only", "method", "rcc", "seed", "episodes", "min_pixels", "time_limit", "prune", "visibility", "max_range", "max_incidence_deg", "min_resolution", "start", "views_per_face", "triangulation_angle", "beam_width", "protocol", "tour", "tour_start", "tour_closed", "tour_margin", "max_flight_length", "up", "ground", "min_altitude", "gimbal_pitch", "camera", "gsd_mm", "metres_per_unit", "min_clearance", "max_waypoints", "max_altitude")
     MESH_ID_FIELD_NUMBER: _ClassVar[int]
     CAMERAS_FIELD_NUMBER: _ClassVar[int]
     INTRINSICS_FIELD_NUMBER: _ClassVar[int]
@@ -130,6 +130,7 @@ class JobSpec(_message.Message):
     METRES_PER_UNIT_FIELD_NUMBER: _ClassVar[int]
     MIN_CLEARANCE_FIELD_NUMBER: _ClassVar[int]
     MAX_WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
+    MAX_ALTITUDE_FIELD_NUMBER: _ClassVar[int]
     mesh_id: str
     cameras: CameraSpec
     intrinsics: Intrinsics
@@ -164,7 +165,8 @@ class JobSpec(_message.Message):
     metres_per_unit: float
     min_clearance: float
     max_waypoints: int
-    def __init__(self, mesh_id: _Optional[str] = ..., cameras: _Optional[_Union[CameraSpec, _Mapping]] = ..., intrinsics: _Optional[_Union[Intrinsics, _Mapping]] = ..., visibility_only: _Optional[bool] = ..., method: _Optional[str] = ..., rcc: _Optional[float] = ..., seed: _Optional[int] = ..., episodes: _Optional[int] = ..., min_pixels: _Optional[int] = ..., time_limit: _Optional[float] = ..., prune: _Optional[bool] = ..., visibility: _Optional[str] = ..., max_range: _Optional[float] = ..., max_incidence_deg: _Optional[float] = ..., min_resolution: _Optional[float] = ..., start: _Optional[str] = ..., views_per_face: _Optional[int] = ..., triangulation_angle: _Optional[_Iterable[float]] = ..., beam_width: _Optional[int] = ..., protocol: _Optional[str] = ..., tour: _Optional[bool] = ..., tour_start: _Optional[_Iterable[float]] = ..., tour_closed: _Optional[bool] = ..., tour_margin: _Optional[float] = ..., max_flight_length: _Optional[float] = ..., up: _Optional[str] = ..., ground: _Optional[str] = ..., min_altitude: _Optional[float] = ..., gimbal_pitch: _Optional[_Iterable[float]] = ..., camera: _Optional[str] = ..., gsd_mm: _Optional[float] = ..., metres_per_unit: _Optional[float] = ..., min_clearance: _Optional[float] = ..., max_waypoints: _Optional[int] = ...) -> None: ...
+    max_altitude: float
+    def __init__(self, mesh_id: _Optional[str] = ..., cameras: _Optional[_Union[CameraSpec, _Mapping]] = ..., intrinsics: _Optional[_Union[Intrinsics, _Mapping]] = ..., visibility_only: _Optional[bool] = ..., method: _Optional[str] = ..., rcc: _Optional[float] = ..., seed: _Optional[int] = ..., episodes: _Optional[int] = ..., min_pixels: _Optional[int] = ..., time_limit: _Optional[float] = ..., prune: _Optional[bool] = ..., visibility: _Optional[str] = ..., max_range: _Optional[float] = ..., max_incidence_deg: _Optional[float] = ..., min_resolution: _Optional[float] = ..., start: _Optional[str] = ..., views_per_face: _Optional[int] = ..., triangulation_angle: _Optional[_Iterable[float]] = ..., beam_width: _Optional[int] = ..., protocol: _Optional[str] = ..., tour: _Optional[bool] = ..., tour_start: _Optional[_Iterable[float]] = ..., tour_closed: _Optional[bool] = ..., tour_margin: _Optional[float] = ..., max_flight_length: _Optional[float] = ..., up: _Optional[str] = ..., ground: _Optional[str] = ..., min_altitude: _Optional[float] = ..., gimbal_pitch: _Optional[_Iterable[float]] = ..., camera: _Optional[str] = ..., gsd_mm: _Optional[float] = ..., metres_per_unit: _Optional[float] = ..., min_clearance: _Optional[float] = ..., max_waypoints: _Optional[int] = ..., max_altitude: _Optional[float] = ...) -> None: ...
 
 class CreateJobRequest(_message.Message):
     __slots__ = ("spec",)
