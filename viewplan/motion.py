@@ -205,7 +205,7 @@ def roadmap(scene: Scene, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, n
     planner = og.PRMstar(sp.si)
     planner.setProblemDefinition(sp.ob.ProblemDefinition(sp.si))
     planner.setup()
-    planner.constructRoadmap(sp.ob.PlannerTerminationCondition(
+    planner.growRoadmapPtc(sp.ob.PlannerTerminationCondition(
         lambda: planner.milestoneCount() >= ROADMAP_MILESTONES))
     data = sp.ob.PlannerData(sp.si)
     planner.getPlannerData(data)
