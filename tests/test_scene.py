@@ -354,4 +354,4 @@ def test_the_flight_docs_bunny_on_its_ground_keeps_the_gimbal_the_floor_and_the_
         loader.load(str(f))
         cmds = [loader.wp(i).command for i in range(loader.count())]
         assert cmds[1] == mavutil.mavlink.MAV_CMD_NAV_TAKEOFF
-        assert cmds[-1] == mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+        assert cmds[-1] == mavutil.mavlink.MAV_CMD_NAV_LAND

@@ -305,9 +305,14 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
         assert [int(it[0]) for it in items] == list(range(len(items))) and items[0][1] == "1"
         cmds = [int(it[3]) for it in items]
         views = [i for i, c in enumerate(cmds) if c == waypoints.IMAGE_START_CAPTURE]
-        assert len(views) == len(flight["views"]) and cmds[-1] == waypoints.NAV_RTL
-        assert all(cmds[i - 2] == waypoints.NAV_WAYPOINT and cmds[i - 1] == waypoints.GIMBAL_PITCHYAW for i in views)
+        assert len(views) == len(flight["views"]) and cmds[-1] == waypoints.NAV_LAND
+        # px4: the gimbal on the way, the view's waypoint with its hold and yaw, the photo, the shutter's wait
+        assert all(cmds[i - 2:i + 2] == [waypoints.GIMBAL_PITCHYAW, waypoints.NAV_WAYPOINT, waypoints.IMAGE_START_CAPTURE,
+                                          waypoints.NAV_DELAY] for i in views)
+        assert all(float(items[i - 1][4]) == waypoints.HOLD_S for i in views)
+        assert [int(float(items[i][7])) for i in views] == list(range(sum(captured) + 1, sum(captured) + len(views) + 1))
         assert cmds[1:3] == [waypoints.NAV_TAKEOFF, waypoints.DO_CHANGE_SPEED]  # take off, then the speed
+        assert int(items[2][2]) == waypoints.FRAME_MISSION
         captured += [len(views)]
         lat, lon = float(items[0][8]), float(items[0][9])
         assert abs(lat - 47) < 0.01 and abs(lon - 8) < 0.01
@@ -321,7 +326,7 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
         loader = mavwp.MAVWPLoader()  # ArduPilot's own reader of the format
         assert loader.load(str(path)) == len(items)
         assert [loader.wp(n).command for n in range(len(items))] == cmds
-        assert loader.wp(len(items) - 1).command == mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+        assert loader.wp(len(items) - 1).command == mavutil.mavlink.MAV_CMD_NAV_LAND
     assert sum(captured) == plan["n_views"]
 
 
@@ -346,8 +351,9 @@ def test_export_qgc_plan_holds_the_mavlink_missions_in_qgroundcontrol_s_fields(p
         assert doc["mission"]["plannedHomePosition"] == pytest.approx(home, abs=1e-8)
         assert [(it["command"], it["frame"]) for it in items] == [(int(r[3]), int(r[2])) for r in rows[1:]]
         got = np.array([it["params"][4:] for it in items], dtype=float)
+        assert all(x is None or np.isfinite(x) for it in items for x in it["params"])  # NaN is null
         assert np.allclose(got, [[float(x) for x in r[8:11]] for r in rows[1:]], atol=1e-4)
-        assert items[0]["command"] == waypoints.NAV_TAKEOFF and items[-1]["command"] == waypoints.NAV_RTL
+        assert items[0]["command"] == waypoints.NAV_TAKEOFF and items[-1]["command"] == waypoints.NAV_LAND
 
 
 @pytest.mark.xdist_group("tour")  # shares a module fixture

@@ -228,10 +228,12 @@ class FlightLegs:
     def __init__(self, scene: Scene):
         self.scene = scene
         self.milestones = 0
+        self.climbs = False  # whether the take-off point needed a climb (the first segment of its legs)
 
     def to_dict(self) -> dict:
         s = self.scene
         return {"flight_scene": {"clearance": s.clearance, "up": list(s.up), "floor": s.floor, "ceiling": s.ceiling,
+                                 "takeoff_climb": self.climbs,
                                  "planner": "straight when free, else OMPL PRM* shortest path, shortcut; "
                                             "RRT-Connect for pairs the roadmap does not join",
                                  "roadmap_milestones": self.milestones}}
@@ -251,6 +253,7 @@ class FlightLegs:
         lift = [self._climb(p, name) if k == 0 and takeoff else self._free(p, name)
                 for k, (p, name) in enumerate(zip(pts, names, strict=True))]
         nodes = np.array([c[-1] for c in lift])
+        self.climbs = bool(takeoff and len(lift[0]) == 2)
         direct = np.zeros((n, n), dtype=bool)
         for i in range(n):
             for j in range(i + 1, n):

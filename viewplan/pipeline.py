@@ -7,6 +7,7 @@ or one of the steps below it, so a new option is read in exactly one place.
 
 from __future__ import annotations
 
+import math
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -65,7 +66,8 @@ class Result:
         d = {**self.plan.to_dict(), **self.provenance, "view_face_counts": counts[self.plan.views].tolist(),
              "view_poses": view_poses(self.visibility.cameras, self.plan.views),
              "object": {"center": center.tolist(), "radius": radius},
-             "image": {"width": self.visibility.cameras.width, "height": self.visibility.cameras.height}}
+             "image": {"width": self.visibility.cameras.width, "height": self.visibility.cameras.height},
+             "metres_per_unit": self.spec.metres_per_unit}
         if self.tour is not None:
             d.update(self.tour.to_dict())
         if self.scene is not None:
@@ -123,11 +125,15 @@ def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
                                 "(or a positive min_altitude)", "min_clearance")
     ceiling = None if spec.max_altitude is None else frame.ground + spec.max_altitude
     flight = Scene(vis.mesh, float(clearance), tuple(float(x) for x in frame.vector), frame.floor, ceiling)
-    out = plan_tour(plan.views, vis.cameras.position, FlightLegs(flight), spec.tour_start, spec.tour_closed,
+    legs = FlightLegs(flight)
+    out = plan_tour(plan.views, vis.cameras.position, legs, spec.tour_start, spec.tour_closed,
                     spec.max_flight_length, spec.max_waypoints)
-    for leg in out.legs:
+    for leg in out.legs:  # the vertical climb and descent at the take-off point are near the ground it stands on
         path = np.asarray(leg["path"])
-        leg["clearance"] = min(flight.distance(a, b) for a, b in zip(path[:-1], path[1:], strict=True))
+        segments = list(zip(path[:-1], path[1:], strict=True))
+        if legs.climbs:
+            segments = segments[leg["from"] == "start":len(segments) - (leg["to"] == "start")]
+        leg["clearance"] = min((flight.distance(a, b) for a, b in segments), default=math.inf)
     return out
 
 

@@ -28,11 +28,17 @@ OPTIONS = {
     "--format": {"required": True, "choices": FORMATS},
     "--out": {"required": True, "help": "output file (mavlink, qgc, litchi, wpml: one file per flight)"},
     "--origin": {"default": None, "help": "lat,lon,alt of the mesh origin (degrees, degrees, metres AMSL); "
-                 "required by kml and mavlink"},
+                 "required by kml, mavlink, qgc, litchi and wpml"},
     "--axes": {"default": None, "help": "where the mesh's x, y, z point: one each of E/W, N/S, U/D "
                "(default: from the plan's scene up, +z: ENU, +y: EUS; ENU for a plan without one)"},
-    "--unit": {"type": float, "default": 1.0, "help": "metres per mesh unit (default: 1.0)"},
-    "--mesh": {"default": None, "help": "mesh file to draw into the gltf export"},
+    "--unit": {"type": float, "default": None, "help": "metres per mesh unit (default: the plan's metres_per_unit, "
+               "else 1.0)"},
+    "--mesh": {"default": None, "help": "mesh file: drawn into the gltf export; every other format's flight is "
+               "checked against it"},
+    "--autopilot": {"default": "px4", "choices": ("px4", "ardupilot", "ardupilot-4.3"),
+                    "help": "what flies a mavlink or qgc mission (default: px4; docs/flights.md says what each "
+                            "obeys)"},
+    "--hold": {"type": float, "default": 3.0, "help": "seconds to hold at each view before the photo (default: 3)"},
 }
 _AXIS = {"E": (0, 1), "W": (0, -1), "N": (1, 1), "S": (1, -1), "U": (2, 1), "D": (2, -1)}
 # WGS84
@@ -167,13 +173,68 @@ def _angles(enu: np.ndarray) -> tuple[float, float]:
     return heading, math.degrees(math.atan2(u, horizontal))
 
 
-def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_m: float = 1.0,
-          mesh=None) -> list[Path]:
+def check_safe(plan: dict, mesh=None) -> None:
+    """Refuse a plan whose flight is not safe in its own scene (``scene`` and ``flight_scene``): a
+    waypoint below the ground plus the minimum altitude, or a leg nearer the surface than the
+    clearance it was planned with. With ``mesh`` every segment flown is measured again (exactly,
+    :class:`viewplan.motion.Scene`); without, the legs' recorded ``clearance`` is taken. The climb and
+    descent at the take-off point are exempt from both.
+
+    Raises
+    ------
+    FlightError
+        Naming the waypoint or leg and by how much it misses.
+    """
+    from .errors import FlightError
+
+    scene, fs = plan.get("scene") or {}, plan.get("flight_scene")
+    legs = plan.get("legs") or []
+    if scene.get("ground") is not None and legs and fs is None:
+        raise FlightError("the plan's legs were not planned in its scene (a plan from an older viewplan): plan it "
+                          "again")
+    if fs is None:
+        return
+    up, floor, clearance = np.asarray(fs["up"], float), fs.get("floor"), float(fs["clearance"])
+    flight = None
+    if mesh is not None:
+        from .motion import Scene
+
+        flight = Scene(mesh, clearance, tuple(fs["up"]), floor, fs.get("ceiling"))
+    for k, leg in enumerate(legs):
+        path = np.asarray(leg["path"], float)
+        inner = slice(1 if leg["from"] == "start" and fs.get("takeoff_climb") else 0,
+                      len(path) - (1 if leg["to"] == "start" and fs.get("takeoff_climb") else 0))
+        flown = path[inner]
+        what = f"leg {k} ({_name(leg['from'])} to {_name(leg['to'])})"
+        if floor is not None:
+            low = flown @ up - floor
+            ends = [i for i in range(len(flown)) if low[i] < -1e-6]
+            if ends:
+                raise FlightError(f"{what} flies {-low[ends[0]]:.4g} mesh units below the floor (the ground plus "
+                                  "min_altitude); refusing to write it")
+        near = float(leg.get("clearance", math.inf)) if flight is None else \
+            min((flight.distance(a, b) for a, b in zip(flown[:-1], flown[1:], strict=True)), default=math.inf)
+        if near < clearance * (1 - 1e-9):
+            raise FlightError(f"{what} passes {near:.4g} mesh units from the surface, nearer than min_clearance "
+                              f"{clearance:g}; refusing to write it")
+
+
+def _name(label) -> str:
+    return "the take-off point" if label == "start" else f"view {label}"
+
+
+def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_m: float | None = None,
+          mesh=None, autopilot: str = "px4", hold_s: float = 3.0) -> list[Path]:
     """Write the plan's waypoints as ``fmt`` to ``out``; returns the files written.
 
     MAVLink writes one mission per flight (``NAME-flight2.waypoints``, ... after the first).
-    ``mesh`` (a :class:`viewplan.mesh.Mesh`, optional) is drawn into the glTF beside the tour.
+    ``mesh`` (a :class:`viewplan.mesh.Mesh`, optional) is drawn into the glTF beside the tour, and
+    the flight is checked against it (:func:`check_safe`). ``unit_m`` None: the plan's
+    ``metres_per_unit``, else 1.0. ``autopilot`` and ``hold_s``: how MAVLink and QGC missions hold,
+    turn and shoot at each view (:func:`_missions`).
     """
+    if unit_m is None:
+        unit_m = float(plan.get("metres_per_unit") or (plan.get("camera") or {}).get("metres_per_unit") or 1.0)
     if fmt not in FORMATS:
         raise InvalidInputError(f"must be one of {', '.join(FORMATS)}, got {fmt!r}", "format")
     if not (isinstance(unit_m, int | float) and math.isfinite(unit_m) and unit_m > 0):
@@ -181,6 +242,8 @@ def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_
     if fmt in GEO_FORMATS and origin is None:
         raise InvalidInputError(f"{fmt} needs a geo-reference: the latitude, longitude and altitude of the mesh's "
                                 "origin (lat,lon,alt) and the meaning of its axes", "origin")
+    if fmt not in ("gltf", "transforms"):
+        check_safe(plan, mesh)
     axes = axes_of(plan, axes)
     wps = waypoints(plan, axes)
     up = np.array([w["position"] for w in wps]) @ axes_matrix(axes)[2] * unit_m
@@ -196,7 +259,7 @@ def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_
     out.parent.mkdir(parents=True, exist_ok=True)
     return {"csv": _csv, "json": _json, "kml": _kml, "mavlink": _mavlink, "qgc": _qgc, "litchi": _litchi,
             "wpml": _wpml, "gltf": _gltf, "transforms": _transforms}[fmt](
-        plan, wps, geo, out, axes=axes, unit_m=unit_m, mesh=mesh)
+        plan, wps, geo, out, axes=axes, unit_m=unit_m, mesh=mesh, autopilot=autopilot, hold_s=hold_s)
 
 
 CSV_COLUMNS = ("seq", "flight", "kind", "view", "x", "y", "z", "target_x", "target_y", "target_z", "heading_deg",
@@ -407,38 +470,82 @@ def _kml(plan, wps, geo, out, **_) -> list[Path]:
     return [out]
 
 
-#: MAVLink commands and frame (common.xml)
-NAV_WAYPOINT, NAV_RTL, NAV_TAKEOFF, DO_CHANGE_SPEED, GIMBAL_PITCHYAW, IMAGE_START_CAPTURE = 16, 20, 22, 178, 1000, 2000
+#: MAVLink commands (common.xml)
+NAV_WAYPOINT, NAV_RTL, NAV_LAND, NAV_TAKEOFF, NAV_DELAY = 16, 20, 21, 22, 93
+CONDITION_YAW, DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, GIMBAL_PITCHYAW, IMAGE_START_CAPTURE = 115, 178, 203, 1000, 2000
 FRAME_GLOBAL = 0  # altitudes above mean sea level (the home item)
+FRAME_MISSION = 2  # a command with no position (DO_CHANGE_SPEED, the gimbal, the camera, the yaw)
 FRAME_GLOBAL_RELATIVE_ALT = 3  # altitudes above home, the take-off point (every other position)
-FRAME_MISSION = 2  # a command with no position
 #: Ground speed of a mission unless told (m/s), set by its DO_CHANGE_SPEED item.
 SPEED_MS = 5.0
+#: Seconds a mission holds at each view before the photo, for the yaw and the gimbal to settle (``--hold``,
+#: :func:`write`'s ``hold_s``).
+HOLD_S = 3.0
+#: Seconds it stays after the photo, for the shutter, before it moves on.
+SHUTTER_S = 1.0
+#: The autopilots a MAVLink mission is written for (``--autopilot``): ``px4`` (obeys NAV_WAYPOINT's
+#: yaw and hold), ``ardupilot`` (4.4 or later: faces the next waypoint unless told by CONDITION_YAW;
+#: IMAGE_START_CAPTURE) and ``ardupilot-4.3`` (before 4.4: DO_DIGICAM_CONTROL for the photo).
+AUTOPILOTS = ("px4", "ardupilot", "ardupilot-4.3")
 
 
-def _missions(wps, geo) -> list[tuple[int, list[tuple]]]:
-    """(flight, items) per flight; an item is (command, frame, (param1..4), lat, lon, alt): home (absolute
-    altitude), take-off to the first waypoint's height, the speed, then every waypoint at its altitude
-    above home, each view with its gimbal pitch and one picture, and return to launch."""
+def _missions(wps, geo, autopilot: str = "px4", hold_s: float = HOLD_S) -> list[tuple[int, list[tuple]]]:
+    """(flight, items) per flight; an item is (command, frame, (param1..4), lat, lon, alt).
+
+    Home (absolute altitude), a vertical take-off to the first waypoint's height, the speed, then
+    every waypoint at its altitude above home. Each view is reached with its gimbal pitch set on the
+    way (the gimbal command comes before the view's waypoint, so it runs once the previous one is
+    reached), faces its heading (px4: the waypoint's yaw; ardupilot: CONDITION_YAW on arrival), holds
+    ``hold_s`` seconds, takes one photo (sequence numbers from 1), stays :data:`SHUTTER_S`, and moves
+    on. The flight ends where it took off: the planned return leg to the point above home, then a
+    vertical landing (NAV_LAND), never an RTL straight line through the object.
+    """
+    if autopilot not in AUTOPILOTS:
+        raise InvalidInputError(f"must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}", "autopilot")
+    if not (isinstance(hold_s, int | float) and math.isfinite(hold_s) and 0 <= hold_s <= 3600):
+        raise InvalidInputError(f"must be a number of seconds in [0, 3600], got {hold_s!r}", "hold")
+    px4 = autopilot == "px4"
     out = []
+    shot = 0
     for k, idx in _flights(wps):
         home = geo[idx[0]]
         items = [(NAV_WAYPOINT, FRAME_GLOBAL, (0, 0, 0, 0), *home)]  # home: the take-off point
         todo = idx[1:] if wps[idx[0]]["kind"] == "start" else idx
         first = geo[todo[0]] if todo else home
-        items.append((NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0), home[0], home[1],
+        items.append((NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, math.nan if px4 else 0), home[0], home[1],
                       max(first[2] - home[2], 0.0)))
-        items.append((DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, (1, SPEED_MS, -1, 0), 0.0, 0.0, 0.0))
+        items.append((DO_CHANGE_SPEED, FRAME_MISSION, (1, SPEED_MS, -1, 0), 0.0, 0.0, 0.0))
         for i in todo:
             p = wps[i]
-            if p["kind"] == "land":
-                items.append((NAV_RTL, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0), 0.0, 0.0, 0.0))
+            rel = geo[i][2] - home[2]
+            if p["kind"] == "land":  # above home, then straight down
+                if abs(geo[i][0] - home[0]) + abs(geo[i][1] - home[1]) > 0 or rel > 0:
+                    items.append((NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, math.nan if px4 else 0),
+                                  geo[i][0], geo[i][1], rel))
+                items.append((NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, math.nan if px4 else 0),
+                              home[0], home[1], 0.0))
                 continue
-            items.append((NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, round(p["heading_deg"], 4)),
-                          geo[i][0], geo[i][1], geo[i][2] - home[2]))
-            if p["kind"] == "view":  # point the gimbal (MAV_FRAME_MISSION), then take one picture
-                items.append((GIMBAL_PITCHYAW, FRAME_MISSION, (round(p["pitch_deg"], 4), 0, 0, 0), 0.0, 0.0, 0.0))
-                items.append((IMAGE_START_CAPTURE, FRAME_MISSION, (0, 0, 1, 0), 0.0, 0.0, 0.0))
+            heading = round(p["heading_deg"], 4)
+            if p["kind"] != "view":
+                items.append((NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, math.nan if px4 else 0),
+                              geo[i][0], geo[i][1], rel))
+                continue
+            shot += 1
+            # pitch, roll, pitch rate, yaw rate (NaN: unchanged); flags 0; gimbal id 0 (the primary)
+            items.append((GIMBAL_PITCHYAW, FRAME_MISSION, (round(p["pitch_deg"], 4), math.nan, math.nan, math.nan),
+                          0.0, 0.0, 0.0))
+            if px4:
+                items.append((NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (hold_s, 0, 0, heading), geo[i][0], geo[i][1],
+                              rel))
+            else:  # reach it, turn (absolute heading, default rate, shortest way), hold
+                items.append((NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0), geo[i][0], geo[i][1], rel))
+                items.append((CONDITION_YAW, FRAME_MISSION, (heading, 0, 0, 0), 0.0, 0.0, 0.0))
+                items.append((NAV_DELAY, FRAME_MISSION, (hold_s, -1, -1, -1), 0.0, 0.0, 0.0))
+            if autopilot == "ardupilot-4.3":  # session, zoom, zoom step, focus lock, shoot, command id
+                items.append((DO_DIGICAM_CONTROL, FRAME_MISSION, (0, 0, 0, 0), 1.0, float(shot), 0.0))
+            else:  # camera id 0 (all), interval 0, one image, sequence number
+                items.append((IMAGE_START_CAPTURE, FRAME_MISSION, (0, 0, 1, shot), 0.0, 0.0, 0.0))
+            items.append((NAV_DELAY, FRAME_MISSION, (SHUTTER_S, -1, -1, -1), 0.0, 0.0, 0.0))
         out.append((k, items))
     return out
 
@@ -456,10 +563,10 @@ def _flight_path(out: Path, k: int) -> Path:
     return out if k == 1 else out.with_name(f"{out.stem}-flight{k}{out.suffix}")
 
 
-def _mavlink(plan, wps, geo, out, **_) -> list[Path]:
+def _mavlink(plan, wps, geo, out, autopilot="px4", hold_s=HOLD_S, **_) -> list[Path]:
     """``QGC WPL 110`` text, one mission per flight (:func:`_missions`)."""
     files = []
-    missions = _missions(wps, geo)
+    missions = _missions(wps, geo, autopilot, hold_s)
     for k, items in missions:
         rows = [[n, 1 if n == 0 else 0, frame, cmd, *(str(x) for x in params), f"{lat:.9f}", f"{lon:.9f}",
                  f"{alt:.4f}", 1] for n, (cmd, frame, params, lat, lon, alt) in enumerate(items)]
@@ -469,18 +576,20 @@ def _mavlink(plan, wps, geo, out, **_) -> list[Path]:
     return files
 
 
-def _qgc(plan, wps, geo, out, **_) -> list[Path]:
+def _qgc(plan, wps, geo, out, autopilot="px4", hold_s=HOLD_S, **_) -> list[Path]:
     """QGroundControl ``.plan`` JSON (its ``Plan`` file, mission version 2), one per flight: the
-    items of :func:`_missions` after home, which becomes ``plannedHomePosition``."""
+    items of :func:`_missions` after home, which becomes ``plannedHomePosition``; NaN params are
+    null, as QGroundControl writes them; ``firmwareType`` names the autopilot (12 PX4, 3 ArduPilot)."""
     files = []
-    missions = _missions(wps, geo)
+    missions = _missions(wps, geo, autopilot, hold_s)
     for k, items in missions:
         home = items[0][3:]
         simple = [{"type": "SimpleItem", "autoContinue": True, "command": cmd, "doJumpId": n + 1, "frame": frame,
-                   "params": [*params, lat, lon, alt]}
+                   "params": [None if isinstance(x, float) and math.isnan(x) else x for x in (*params, lat, lon, alt)]}
                   for n, (cmd, frame, params, lat, lon, alt) in enumerate(items[1:])]
         doc = {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
-               "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": SPEED_MS,
+               "mission": {"version": 2, "firmwareType": 12 if autopilot == "px4" else 3, "vehicleType": 2,
+                           "cruiseSpeed": SPEED_MS,
                            "hoverSpeed": SPEED_MS, "plannedHomePosition": list(home), "items": simple},
                "geoFence": {"version": 2, "circles": [], "polygons": []},
                "rallyPoints": {"version": 2, "points": []}}
@@ -526,4 +635,5 @@ def write_with_options(plan: dict, args) -> list:
         from . import mesh as vm
 
         mesh = vm.load(args.mesh)
-    return write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit, mesh=mesh)
+    return write(plan, args.format, args.out, axes=args.axes, origin=args.origin, unit_m=args.unit, mesh=mesh,
+                 autopilot=args.autopilot, hold_s=args.hold)
