@@ -252,7 +252,10 @@ def test_a_litchi_mission_flies_the_views_above_the_take_off_point(tmp_path):
                            "poi_altitudemode", "photo_timeinterval", "photo_distinterval"]
     body = rows[1:]
     assert all(len(r) == len(header) for r in body)
-    photos = [r for r in body if r[8] == "1"]
+    photos = [r for r in body if "1" in r[8:38:2]]
+    # at each view: turn to its heading, tilt the gimbal, stay, the photo, stay
+    assert all([r[k] for k in range(8, 18, 2)] == ["4", "5", "0", "1", "0"] for r in photos)
+    assert all(float(r[9]) == pytest.approx(float(r[3]), abs=0.01) and float(r[11]) == float(r[7]) for r in photos)
     assert len(photos) == plan["n_views"]
     # altitude above take-off: the take-off point is on the ground plane's height 0 here, so each
     # view's altitude is its height along +y (metres per unit 1)

@@ -307,10 +307,11 @@ def test_export_mavlink_follows_the_qgc_wpl_110_layout(planned):
         views = [i for i, c in enumerate(cmds) if c == waypoints.IMAGE_START_CAPTURE]
         assert len(views) == len(flight["views"]) and cmds[-1] == waypoints.NAV_LAND
         # px4: the gimbal on the way, the view's waypoint with its hold and yaw, the photo, the shutter's wait
-        assert all(cmds[i - 2:i + 2] == [waypoints.GIMBAL_PITCHYAW, waypoints.NAV_WAYPOINT, waypoints.IMAGE_START_CAPTURE,
-                                          waypoints.NAV_DELAY] for i in views)
+        shot = [waypoints.GIMBAL_PITCHYAW, waypoints.NAV_WAYPOINT, waypoints.IMAGE_START_CAPTURE, waypoints.NAV_DELAY]
+        assert all(cmds[i - 2:i + 2] == shot for i in views)
         assert all(float(items[i - 1][4]) == waypoints.HOLD_S for i in views)
-        assert [int(float(items[i][7])) for i in views] == list(range(sum(captured) + 1, sum(captured) + len(views) + 1))
+        done = sum(captured)  # sequence numbers run on from one flight to the next
+        assert [int(float(items[i][7])) for i in views] == list(range(done + 1, done + len(views) + 1))
         assert cmds[1:3] == [waypoints.NAV_TAKEOFF, waypoints.DO_CHANGE_SPEED]  # take off, then the speed
         assert int(items[2][2]) == waypoints.FRAME_MISSION
         captured += [len(views)]
@@ -418,3 +419,24 @@ def test_max_waypoints_gives_the_fewest_flights_of_at_most_that_many_waypoints()
     wide = vt.plan_tour(list(range(40)), few, vt.Sphere(np.zeros(3), 9.8), start=(0.0, 0.0, -12.0), max_waypoints=60)
     assert any(len(leg["path"]) > 2 for leg in wide.legs) and len(wide.flights) >= 3
     assert max(waypoints_per_flight(wide).values()) <= 60
+
+
+@pytest.mark.parametrize("up_axis, up", [(2, "+z"), (1, "+y")])
+def test_export_gltf_is_y_up_whatever_the_scene_s_up(tmp_path, up_axis, up):
+    import trimesh
+
+    from viewplan import pipeline
+    from viewplan.spec import JobSpec
+
+    from .test_scene import tower
+
+    m = tower(up_axis)  # 3 tall along its up, 1 wide across
+    plan = pipeline.run(JobSpec(mesh=m, cameras="sphere:20", width=48, height=36, rcc=0.9, up=up, tour=True,
+                                cache_dir=str(tmp_path / "cache"))).to_dict()
+    out = waypoints.write(plan, "gltf", tmp_path / "scene.glb", mesh=m)[0]
+    (obj,) = [g for g in trimesh.load(out, force="scene").dump() if isinstance(g, trimesh.Trimesh)]
+    extents = obj.bounds[1] - obj.bounds[0]
+    assert extents[1] == pytest.approx(3.0) and extents[0] == pytest.approx(1.0) == extents[2]
+    # the ground (the tower's base) is its lowest face, and its normal points down -y in the file
+    base = obj.face_normals[np.isclose(obj.triangles_center[:, 1], obj.bounds[0][1])]
+    assert len(base) and np.allclose(base, [0.0, -1.0, 0.0])

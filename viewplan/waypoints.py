@@ -22,6 +22,11 @@ from .optics import GIMBAL_PITCH_DEG
 
 FORMATS = ("csv", "json", "kml", "mavlink", "qgc", "litchi", "wpml", "gltf", "transforms")
 GEO_FORMATS = ("kml", "mavlink", "qgc", "litchi", "wpml")
+#: Seconds a mission holds at each view before the photo, for the yaw and the gimbal to settle (``--hold``,
+#: :func:`write`'s ``hold_s``).
+HOLD_S = 3.0
+#: Seconds it stays after the photo, for the shutter, before it moves on.
+SHUTTER_S = 1.0
 #: The command-line options of :func:`write`, flag -> argparse keywords: one table for ``viewplan
 #: export`` and ``viewplan-client export`` (read by :func:`write_with_options`).
 OPTIONS = {
@@ -38,7 +43,8 @@ OPTIONS = {
     "--autopilot": {"default": "px4", "choices": ("px4", "ardupilot", "ardupilot-4.3"),
                     "help": "what flies a mavlink or qgc mission (default: px4; docs/flights.md says what each "
                             "obeys)"},
-    "--hold": {"type": float, "default": 3.0, "help": "seconds to hold at each view before the photo (default: 3)"},
+    "--hold": {"type": float, "default": HOLD_S, "help": f"seconds to hold at each view before the photo (default: "
+               f"{HOLD_S:g})"},
 }
 _AXIS = {"E": (0, 1), "W": (0, -1), "N": (1, 1), "S": (1, -1), "U": (2, 1), "D": (2, -1)}
 # WGS84
@@ -224,7 +230,7 @@ def _name(label) -> str:
 
 
 def write(plan: dict, fmt: str, out, axes: str | None = None, origin=None, unit_m: float | None = None,
-          mesh=None, autopilot: str = "px4", hold_s: float = 3.0) -> list[Path]:
+          mesh=None, autopilot: str = "px4", hold_s: float = HOLD_S) -> list[Path]:
     """Write the plan's waypoints as ``fmt`` to ``out``; returns the files written.
 
     MAVLink writes one mission per flight (``NAME-flight2.waypoints``, ... after the first).
@@ -285,13 +291,16 @@ LITCHI_COLUMNS = ("latitude", "longitude", "altitude(m)", "heading(deg)", "curve
                   "gimbalpitchangle", *(f"action{part}{k}" for k in range(1, 16) for part in ("type", "param")),
                   "altitudemode", "speed(m/s)", "poi_latitude", "poi_longitude", "poi_altitude(m)",
                   "poi_altitudemode", "photo_timeinterval", "photo_distinterval")
-LITCHI_TAKE_PHOTO, LITCHI_NO_ACTION = 1, -1
+#: Litchi's waypoint actions (its CSV's ``actiontypeK``; ``actionparamK`` in brackets).
+LITCHI_STAY, LITCHI_TAKE_PHOTO, LITCHI_ROTATE, LITCHI_TILT, LITCHI_NO_ACTION = 0, 1, 4, 5, -1  # ms; -; deg; deg
 
 
-def _litchi(plan, wps, geo, out, **_) -> list[Path]:
+def _litchi(plan, wps, geo, out, hold_s=HOLD_S, **_) -> list[Path]:
     """Litchi mission CSV, one per flight: the view and transit waypoints (Litchi takes off and lands
     itself) at their altitude above the take-off point (``altitudemode`` 0), heading, gimbal pitch
-    interpolated between waypoints (``gimbalmode`` 2), and one photo at each view."""
+    interpolated between waypoints (``gimbalmode`` 2). At each view the actions turn the aircraft to
+    its heading and tilt the gimbal (so the photo's pose holds whatever the mission's heading mode),
+    stay ``hold_s``, take one photo and stay :data:`SHUTTER_S`."""
     files = []
     for k, idx in _flights(wps):
         home = geo[idx[0]]
@@ -304,8 +313,10 @@ def _litchi(plan, wps, geo, out, **_) -> list[Path]:
                 p = wps[i]
                 if p["kind"] in ("start", "land"):
                     continue
-                actions = [LITCHI_TAKE_PHOTO, 0] if p["kind"] == "view" else [LITCHI_NO_ACTION, 0]
-                actions += [LITCHI_NO_ACTION, 0] * 14
+                actions = [LITCHI_ROTATE, round(p["heading_deg"], 2), LITCHI_TILT, round(p["pitch_deg"], 2),
+                           LITCHI_STAY, round(1000 * hold_s), LITCHI_TAKE_PHOTO, 0, LITCHI_STAY,
+                           round(1000 * SHUTTER_S)] if p["kind"] == "view" else []
+                actions += [LITCHI_NO_ACTION, 0] * (15 - len(actions) // 2)
                 w.writerow([f"{geo[i, 0]:.9f}", f"{geo[i, 1]:.9f}", f"{geo[i, 2] - home[2]:.3f}",
                             f"{p['heading_deg']:.2f}", 0, 0, 2, f"{p['pitch_deg']:.2f}", *actions, 0,
                             f"{SPEED_MS:g}", 0, 0, 0, 0, -1, -1])
@@ -478,11 +489,6 @@ FRAME_MISSION = 2  # a command with no position (DO_CHANGE_SPEED, the gimbal, th
 FRAME_GLOBAL_RELATIVE_ALT = 3  # altitudes above home, the take-off point (every other position)
 #: Ground speed of a mission unless told (m/s), set by its DO_CHANGE_SPEED item.
 SPEED_MS = 5.0
-#: Seconds a mission holds at each view before the photo, for the yaw and the gimbal to settle (``--hold``,
-#: :func:`write`'s ``hold_s``).
-HOLD_S = 3.0
-#: Seconds it stays after the photo, for the shutter, before it moves on.
-SHUTTER_S = 1.0
 #: The autopilots a MAVLink mission is written for (``--autopilot``): ``px4`` (obeys NAV_WAYPOINT's
 #: yaw and hold), ``ardupilot`` (4.4 or later: faces the next waypoint unless told by CONDITION_YAW;
 #: IMAGE_START_CAPTURE) and ``ardupilot-4.3`` (before 4.4: DO_DIGICAM_CONTROL for the photo).
@@ -599,7 +605,12 @@ def _qgc(plan, wps, geo, out, autopilot="px4", hold_s=HOLD_S, **_) -> list[Path]
     return files
 
 
-def _gltf(plan, wps, geo, out, mesh=None, **_) -> list[Path]:
+#: East, north, up -> glTF's axes (+y up, +z towards the viewer: x east, y up, z south), right-handed.
+ENU_TO_GLTF = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def _gltf(plan, wps, geo, out, axes="ENU", mesh=None, **_) -> list[Path]:
+    """The mesh, the tour and the views' frusta, turned from the scene's axes into glTF's +y up."""
     import trimesh
 
     scene = trimesh.Scene()
@@ -612,6 +623,9 @@ def _gltf(plan, wps, geo, out, mesh=None, **_) -> list[Path]:
     radius = float(plan.get("object", {}).get("radius", 1.0))
     for pose in plan["view_poses"]:
         scene.add_geometry(trimesh.load_path(_frustum(pose, 0.15 * radius)), geom_name=f"view {pose['view']}")
+    turn = np.eye(4)
+    turn[:3, :3] = ENU_TO_GLTF @ axes_matrix(axes)
+    scene.apply_transform(turn)
     if out.suffix.lower() == ".gltf":  # glTF JSON, its buffers embedded as data URIs: one self-contained file
         out.write_bytes(trimesh.exchange.gltf.export_gltf(scene, embed_buffers=True)["model.gltf"])
     else:
