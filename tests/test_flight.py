@@ -166,3 +166,69 @@ def test_the_cli_refuses_a_tour_it_cannot_fly_with_exit_2_and_flies_it_with_room
     assert plan["n_views"] == 2 and plan["flight_scene"]["clearance"] == 0.3
     top = max(np.asarray(leg["path"])[:, 2].max() for leg in plan["legs"])
     assert top >= 2.3 - 1e-9 and all(leg["clearance"] >= 0.3 - 1e-9 for leg in plan["legs"])
+
+
+@pytest.fixture(scope="module")
+def tower_plan(tmp_path_factory):
+    """Orbit views round a Z-up tower on the ground, flown from a take-off point beside it."""
+    from viewplan import pipeline
+    from viewplan.spec import JobSpec
+
+    tmp = tmp_path_factory.mktemp("mission")
+    tm = boxes(((1.0, 1.0, 3.0), (0, 0, 1.5)))
+    m = vm.from_arrays(tm.vertices, tm.faces)
+    spec = JobSpec(mesh=m, cameras="orbit:2x8", width=48, height=36, ground=0.0, min_altitude=0.3, rcc=0.95,
+                   min_clearance=0.4, tour_start=(3.0, 0.5, 0.0), up="+z", cache_dir=str(tmp / "cache"))
+    return tmp, m, pipeline.run(spec).to_dict()
+
+
+ORIGIN = (47.3769, 8.5417, 408.0)
+
+
+@pytest.mark.xdist_group("mission")
+@pytest.mark.parametrize("fmt, autopilot", [("mavlink", "px4"), ("mavlink", "ardupilot"), ("qgc", "px4"),
+                                            ("qgc", "ardupilot"), ("mavlink", "ardupilot-4.3"), ("litchi", None),
+                                            ("wpml", None)])
+def test_every_exported_mission_flies_safely_and_photographs_every_view_as_planned(tower_plan, fmt, autopilot):
+    from viewplan import preflight, waypoints
+
+    tmp, m, plan = tower_plan
+    files = waypoints.write(plan, fmt, tmp / f"{fmt}-{autopilot}.{fmt}", origin=ORIGIN, autopilot=autopilot or "px4")
+    photographed = 0
+    for f in files:
+        r = preflight.check(f, m, ORIGIN, plan=plan, autopilot=autopilot or "px4")
+        assert r["lowest_clearance"] >= 0.4 * (1 - 1e-6) and r["lowest_above_floor"] >= -1e-6
+        photographed += len(r["photos"])
+        assert not [p for p in r["problems"] if "no photo" not in p], r["problems"]  # other flights' views
+    assert photographed == plan["n_views"]
+
+
+@pytest.mark.xdist_group("mission")
+def test_check_mission_flags_a_waypoint_moved_into_the_tower_and_a_yaw_ardupilot_ignores(tower_plan, capsys):
+    from viewplan import waypoints
+    from viewplan.cli import main
+
+    tmp, m, plan = tower_plan
+    mesh = tmp / "tower.ply"
+    trimesh.Trimesh(m.vertices, m.faces).export(mesh)
+    (tmp / "plan.json").write_text(__import__("json").dumps(plan))
+    out = tmp / "one.mavlink"
+    waypoints.write({**plan, "flights": None}, "mavlink", out, origin=ORIGIN)
+    args = ["check-mission", str(out), "--mesh", str(mesh), "--origin", ",".join(map(str, ORIGIN)),
+            "--plan", str(tmp / "plan.json")]
+    assert main(args) == 0 and capsys.readouterr().out.strip().endswith("safe")
+    # a PX4 mission flown by ArduPilot: the views' yaw (NAV_WAYPOINT param4) is ignored
+    assert main([*args, "--autopilot", "ardupilot"]) == 1
+    assert "heading" in capsys.readouterr().out
+    rows = out.read_text().splitlines()
+    k = next(i for i, r in enumerate(rows) if i > 1 and r.split("\t")[3] == "16")  # the first waypoint after home
+    cols = rows[k].split("\t")
+    home = rows[1].split("\t")
+    cols[8], cols[9], cols[10] = home[8], home[9], "1.5"  # into the tower: over home, 1.5 m up, ... moved
+    lat, lon = waypoints.enu_to_geodetic(np.array([[0.0, 0.0, 1.5]]), ORIGIN)[0][:2]
+    cols[8], cols[9] = f"{lat:.9f}", f"{lon:.9f}"
+    rows[k] = "\t".join(cols)
+    out.write_text("\n".join(rows) + "\n")
+    assert main(args) == 1
+    text = capsys.readouterr().out
+    assert "from the surface" in text and "UNSAFE" in text

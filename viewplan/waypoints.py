@@ -337,11 +337,12 @@ def _check_gimbal(wps, idx, k: int, app: str) -> None:
 WPML_NS, WPML_DRONE = "http://www.dji.com/wpmz/1.0.2", (77, 0)
 
 
-def _wpml(plan, wps, geo, out, **_) -> list[Path]:
+def _wpml(plan, wps, geo, out, hold_s=HOLD_S, **_) -> list[Path]:
     """DJI WPML missions (KMZ: ``wpmz/template.kml`` and ``wpmz/waylines.wpml``), one per flight:
     the view and transit waypoints (the aircraft takes off and returns home itself) at their height
     above the take-off point (``relativeToStartPoint``), straight legs stopping at each waypoint, its
-    heading, and at each view a gimbal pitch and one photo."""
+    heading, and at each view the gimbal's pitch, the aircraft's heading, a hover of ``hold_s`` and one
+    photo."""
     import time
     import zipfile
 
@@ -373,7 +374,13 @@ def _wpml(plan, wps, geo, out, **_) -> list[Path]:
                     "<wpml:gimbalYawRotateAngle>0</wpml:gimbalYawRotateAngle><wpml:gimbalRotateTimeEnable>0"
                     "</wpml:gimbalRotateTimeEnable><wpml:gimbalRotateTime>0</wpml:gimbalRotateTime>"
                     "<wpml:payloadPositionIndex>0</wpml:payloadPositionIndex></wpml:actionActuatorFuncParam>"
-                    "</wpml:action><wpml:action><wpml:actionId>1</wpml:actionId><wpml:actionActuatorFunc>takePhoto"
+                    "</wpml:action><wpml:action><wpml:actionId>1</wpml:actionId><wpml:actionActuatorFunc>rotateYaw"
+                    f"</wpml:actionActuatorFunc><wpml:actionActuatorFuncParam><wpml:aircraftHeading>{heading:.2f}"
+                    "</wpml:aircraftHeading><wpml:aircraftPathMode>counterClockwise</wpml:aircraftPathMode>"
+                    "</wpml:actionActuatorFuncParam></wpml:action><wpml:action><wpml:actionId>2</wpml:actionId>"
+                    "<wpml:actionActuatorFunc>hover</wpml:actionActuatorFunc><wpml:actionActuatorFuncParam>"
+                    f"<wpml:hoverTime>{hold_s:g}</wpml:hoverTime></wpml:actionActuatorFuncParam></wpml:action>"
+                    "<wpml:action><wpml:actionId>3</wpml:actionId><wpml:actionActuatorFunc>takePhoto"
                     "</wpml:actionActuatorFunc><wpml:actionActuatorFuncParam><wpml:payloadPositionIndex>0"
                     f"</wpml:payloadPositionIndex><wpml:fileSuffix>view{p['view']}</wpml:fileSuffix>"
                     "</wpml:actionActuatorFuncParam></wpml:action></wpml:actionGroup>")

@@ -16,6 +16,7 @@ from ..errors import InvalidInputError, ViewplanError
 from .commands import (
     cmd_batch,
     cmd_bench,
+    cmd_check_mission,
     cmd_demo,
     cmd_export,
     cmd_plan,
@@ -75,6 +76,30 @@ def build_parser() -> argparse.ArgumentParser:
     for name, options in waypoints.OPTIONS.items():
         p.add_argument(name, **options)
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("check-mission", help="fly a mission file (MAVLink, QGC .plan, Litchi CSV, DJI WPML .kmz) "
+                       "as its autopilot would and check it against the mesh: exit 1 when unsafe")
+    p.add_argument("mission", help="the mission file")
+    p.add_argument("--mesh", required=True, help="the scene's mesh")
+    p.add_argument("--origin", required=True, help="lat,lon,alt of the mesh origin (degrees, degrees, metres AMSL)")
+    p.add_argument("--plan", default=None, help="the plan JSON it was exported from: its clearance, ground, "
+                   "take-off point and views (each must be photographed at its pose)")
+    p.add_argument("--axes", default=None, help="where the mesh's x, y, z point (default: from the plan, else ENU)")
+    p.add_argument("--unit", type=float, default=None, help="metres per mesh unit (default: the plan's, else 1.0)")
+    p.add_argument("--min-clearance", type=float, default=None, help="least distance from the mesh [mesh units] "
+                   "(default: the plan's)")
+    p.add_argument("--ground", type=float, default=None, help="the ground's height along up [mesh units] "
+                   "(default: the plan's)")
+    p.add_argument("--min-altitude", type=float, default=0.0, help="least height above the ground [mesh units] "
+                   "(default: the plan's with its ground, else 0)")
+    p.add_argument("--autopilot", default="px4", choices=("px4", "ardupilot", "ardupilot-4.3"),
+                   help="what flies a MAVLink or .plan mission (default: px4)")
+    p.add_argument("--takeoff", default=None, help="x,y,z take-off point of a Litchi or WPML mission [mesh units] "
+                   "(default: the plan's tour_start)")
+    p.add_argument("--rtl-alt", type=float, default=None, help="return altitude [m above take-off] (default: "
+                   "ArduPilot 15, PX4 60, DJI apps 30)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=cmd_check_mission)
 
     p = sub.add_parser("view", help="a plan in 3D: one HTML page that opens offline in a browser")
     p.add_argument("input", help="a plan JSON (viewplan plan --json) or a visibility .npz")

@@ -217,6 +217,37 @@ def cmd_export(args) -> int:
 
 
 
+def cmd_check_mission(args) -> int:
+    from .. import mesh as vm
+    from .. import preflight, waypoints
+
+    plan = None
+    if args.plan:
+        try:
+            plan = json.loads(Path(args.plan).read_text())
+        except (OSError, ValueError) as exc:
+            raise InvalidInputError(f"cannot read a plan JSON from {args.plan}: {exc.__class__.__name__}",
+                                    "plan") from None
+    unit = args.unit if args.unit is not None else float((plan or {}).get("metres_per_unit") or 1.0)
+    takeoff = None if args.takeoff is None else [float(x) for x in args.takeoff.split(",")]
+    report = preflight.check(args.mission, vm.load(args.mesh), args.origin, waypoints.axes_of(plan or {}, args.axes),
+                             unit, args.min_clearance, args.ground, args.min_altitude, plan, args.autopilot, takeoff,
+                             args.rtl_alt)
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        floor = "" if report["lowest_above_floor"] is None else \
+            f", lowest {report['lowest_above_floor']:.4g} above the floor"
+        views = "" if report["views_photographed"] is None else \
+            f", {report['views_photographed']} planned views photographed at their pose"
+        print(f"{args.mission}: {report['format']} ({report['autopilot']}), {report['length_m']:.1f} m flown, "
+              f"{len(report['photos'])} photos, nearest {report['lowest_clearance']:.4g} to the mesh{floor}{views}")
+        for p in report["problems"]:
+            print(f"  unsafe: {p}")
+        print("safe" if report["safe"] else "UNSAFE")
+    return 0 if report["safe"] else 1
+
+
 def cmd_report(args) -> int:
     from ..report import experiments
     from ..report.settings import ReportSpec, episodes_for
