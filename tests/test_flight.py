@@ -66,7 +66,7 @@ def test_a_leg_between_views_on_either_side_of_a_tower_goes_round_it():
     tour = plan_tour([0, 1], np.array([a, b]), FlightLegs(scene_of(tm, 0.5, floor=0.3)))
     assert_safe(tm, tour, 0.5, floor=0.3)
     assert all(np.allclose(leg["path"][0], p) for leg, p in zip(tour.legs, (a, b), strict=True))
-    # round the 1 m tower at 0.5: no longer than twice half a lap of the 2 x 2 square plus its ends
+    # round the 1 m tower at 0.5: at most twice half a lap of the 2 x 2 square plus its ends
     assert tour.tour_length < 2 * (4 + 2 * 1.5)
 
 
@@ -232,3 +232,27 @@ def test_check_mission_flags_a_waypoint_moved_into_the_tower_and_a_yaw_ardupilot
     assert main(args) == 1
     text = capsys.readouterr().out
     assert "from the surface" in text and "UNSAFE" in text
+
+
+@pytest.mark.xdist_group("mission")
+def test_an_export_refuses_a_leg_moved_into_the_tower_or_under_the_floor(tower_plan):
+    import copy
+
+    from viewplan import waypoints
+
+    tmp, m, plan = tower_plan
+    waypoints.write(plan, "csv", tmp / "ok.csv", mesh=m)
+    k = next(i for i, leg in enumerate(plan["legs"]) if leg["from"] != "start" and leg["to"] != "start")
+    inside = copy.deepcopy(plan)
+    inside["legs"][k]["path"].insert(1, [0.0, 0.0, 1.5])  # through the tower; its recorded clearance is stale
+    waypoints.write(inside, "csv", tmp / "stale.csv")
+    with pytest.raises(FlightError, match=f"leg {k} .* from the surface"):
+        waypoints.write(inside, "mavlink", tmp / "in.mavlink", origin=ORIGIN, mesh=m)
+    low = copy.deepcopy(plan)
+    low["legs"][k]["path"].insert(1, [3.0, 3.0, 0.1])  # under the floor at 0.3
+    with pytest.raises(FlightError, match=f"leg {k} .* below the floor"):
+        waypoints.write(low, "litchi", tmp / "low.csv", origin=ORIGIN)
+    near = copy.deepcopy(plan)
+    near["legs"][k]["clearance"] = 0.39
+    with pytest.raises(FlightError, match="nearer than min_clearance 0.4"):
+        waypoints.write(near, "json", tmp / "near.json")

@@ -278,7 +278,7 @@ class FlightLegs:
         def path(i: int, j: int) -> np.ndarray:
             a, b = min(i, j), max(i, j)
             if (a, b) not in mids:
-                mids[(a, b)] = self._through(a, b, *graph, nodes)
+                mids[(a, b)] = self._through(a, b, *graph[1:])
             out = _join(lift[a], mids[(a, b)], lift[b][::-1])
             return out if i <= j else out[::-1]
 
@@ -316,7 +316,7 @@ class FlightLegs:
 
     def _graph(self, nodes: np.ndarray, direct: np.ndarray):
         """All-pairs shortest paths over the roadmap with ``nodes`` joined to it: (n, n + m) distances
-        from each node, (n, n + m) predecessors, and the (m, 3) milestones."""
+        from each node, (n, n + m) predecessors, and the (n + m, 3) graph's points (nodes, then milestones)."""
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import dijkstra
         from scipy.spatial import cKDTree
@@ -343,10 +343,9 @@ class FlightLegs:
         w = np.linalg.norm(allp[r] - allp[c], axis=1) + 1e-300
         g = coo_matrix((w, (r, c)), shape=(n + m, n + m)).tocsr()
         dist, pred = dijkstra(g, directed=False, indices=np.arange(n), return_predecessors=True)
-        return dist, pred, verts
+        return dist, pred, allp
 
-    def _through(self, i, j, dist, pred, verts, nodes) -> np.ndarray:
-        allp = np.vstack([nodes, verts])
+    def _through(self, i: int, j: int, pred: np.ndarray, allp: np.ndarray) -> np.ndarray:
         seq = [j]
         while seq[-1] != i:
             seq.append(int(pred[i, seq[-1]]))
@@ -404,3 +403,16 @@ def _join(*parts: np.ndarray) -> np.ndarray:
 
 def _length(path: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
+
+
+def flown(leg: dict, climbs: bool) -> np.ndarray:
+    """(k, 3) a tour leg's path without the vertical climb from, or descent to, the take-off point
+    (when the take-off ``climbs``), which is near the ground it stands on."""
+    path = np.asarray(leg["path"], float)
+    return path[int(climbs and leg["from"] == "start"):len(path) - int(climbs and leg["to"] == "start")]
+
+
+def least_clearance(scene: Scene, path) -> float:
+    """Exact least distance from the polyline ``path`` (k, 3) to the scene's mesh (inf without a segment)."""
+    path = np.asarray(path, float)
+    return min((scene.distance(a, b) for a, b in zip(path[:-1], path[1:], strict=True)), default=math.inf)

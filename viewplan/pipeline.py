@@ -7,7 +7,6 @@ or one of the steps below it, so a new option is read in exactly one place.
 
 from __future__ import annotations
 
-import math
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -117,7 +116,7 @@ def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
         space = Sphere(center, max(0.0, radius + spec.tour_margin))
         return plan_tour(plan.views, vis.cameras.position, space, spec.tour_start, spec.tour_closed,
                          spec.max_flight_length, spec.max_waypoints)
-    from .motion import FlightLegs, Scene
+    from .motion import FlightLegs, Scene, flown, least_clearance
 
     clearance = spec.min_clearance if spec.min_clearance is not None else frame.min_altitude
     if not clearance > 0:
@@ -128,12 +127,8 @@ def tour(spec: JobSpec, vis: vv.Visibility, plan: Plan) -> Tour:
     legs = FlightLegs(flight)
     out = plan_tour(plan.views, vis.cameras.position, legs, spec.tour_start, spec.tour_closed,
                     spec.max_flight_length, spec.max_waypoints)
-    for leg in out.legs:  # the vertical climb and descent at the take-off point are near the ground it stands on
-        path = np.asarray(leg["path"])
-        segments = list(zip(path[:-1], path[1:], strict=True))
-        if legs.climbs:
-            segments = segments[leg["from"] == "start":len(segments) - (leg["to"] == "start")]
-        leg["clearance"] = min((flight.distance(a, b) for a, b in segments), default=math.inf)
+    for leg in out.legs:
+        leg["clearance"] = least_clearance(flight, flown(leg, legs.climbs))
     return out
 
 

@@ -27,6 +27,10 @@ GEO_FORMATS = ("kml", "mavlink", "qgc", "litchi", "wpml")
 HOLD_S = 3.0
 #: Seconds it stays after the photo, for the shutter, before it moves on.
 SHUTTER_S = 1.0
+#: The autopilots a MAVLink mission is written for (``--autopilot``): ``px4`` (obeys NAV_WAYPOINT's
+#: yaw and hold), ``ardupilot`` (4.4 or later: faces the next waypoint unless told by CONDITION_YAW;
+#: IMAGE_START_CAPTURE) and ``ardupilot-4.3`` (before 4.4: DO_DIGICAM_CONTROL for the photo).
+AUTOPILOTS = ("px4", "ardupilot", "ardupilot-4.3")
 #: The command-line options of :func:`write`, flag -> argparse keywords: one table for ``viewplan
 #: export`` and ``viewplan-client export`` (read by :func:`write_with_options`).
 OPTIONS = {
@@ -40,7 +44,7 @@ OPTIONS = {
                "else 1.0)"},
     "--mesh": {"default": None, "help": "mesh file: drawn into the gltf export; every other format's flight is "
                "checked against it"},
-    "--autopilot": {"default": "px4", "choices": ("px4", "ardupilot", "ardupilot-4.3"),
+    "--autopilot": {"default": "px4", "choices": AUTOPILOTS,
                     "help": "what flies a mavlink or qgc mission (default: px4; docs/flights.md says what each "
                             "obeys)"},
     "--hold": {"type": float, "default": HOLD_S, "help": f"seconds to hold at each view before the photo (default: "
@@ -200,26 +204,18 @@ def check_safe(plan: dict, mesh=None) -> None:
                           "again")
     if fs is None:
         return
-    up, floor, clearance = np.asarray(fs["up"], float), fs.get("floor"), float(fs["clearance"])
-    flight = None
-    if mesh is not None:
-        from .motion import Scene
+    from .motion import Scene, flown, least_clearance
 
-        flight = Scene(mesh, clearance, tuple(fs["up"]), floor, fs.get("ceiling"))
+    up, floor, clearance = np.asarray(fs["up"], float), fs.get("floor"), float(fs["clearance"])
+    flight = None if mesh is None else Scene(mesh, clearance, tuple(fs["up"]), floor, fs.get("ceiling"))
     for k, leg in enumerate(legs):
-        path = np.asarray(leg["path"], float)
-        inner = slice(1 if leg["from"] == "start" and fs.get("takeoff_climb") else 0,
-                      len(path) - (1 if leg["to"] == "start" and fs.get("takeoff_climb") else 0))
-        flown = path[inner]
+        part = flown(leg, bool(fs.get("takeoff_climb")))
         what = f"leg {k} ({_name(leg['from'])} to {_name(leg['to'])})"
-        if floor is not None:
-            low = flown @ up - floor
-            ends = [i for i in range(len(flown)) if low[i] < -1e-6]
-            if ends:
-                raise FlightError(f"{what} flies {-low[ends[0]]:.4g} mesh units below the floor (the ground plus "
-                                  "min_altitude); refusing to write it")
-        near = float(leg.get("clearance", math.inf)) if flight is None else \
-            min((flight.distance(a, b) for a, b in zip(flown[:-1], flown[1:], strict=True)), default=math.inf)
+        low = math.inf if floor is None else float((part @ up).min(initial=math.inf) - floor)
+        if low < -1e-6:
+            raise FlightError(f"{what} flies {-low:.4g} mesh units below the floor (the ground plus min_altitude); "
+                              "refusing to write it")
+        near = float(leg.get("clearance", math.inf)) if flight is None else least_clearance(flight, part)
         if near < clearance * (1 - 1e-9):
             raise FlightError(f"{what} passes {near:.4g} mesh units from the surface, nearer than min_clearance "
                               f"{clearance:g}; refusing to write it")
@@ -496,10 +492,6 @@ FRAME_MISSION = 2  # a command with no position (DO_CHANGE_SPEED, the gimbal, th
 FRAME_GLOBAL_RELATIVE_ALT = 3  # altitudes above home, the take-off point (every other position)
 #: Ground speed of a mission unless told (m/s), set by its DO_CHANGE_SPEED item.
 SPEED_MS = 5.0
-#: The autopilots a MAVLink mission is written for (``--autopilot``): ``px4`` (obeys NAV_WAYPOINT's
-#: yaw and hold), ``ardupilot`` (4.4 or later: faces the next waypoint unless told by CONDITION_YAW;
-#: IMAGE_START_CAPTURE) and ``ardupilot-4.3`` (before 4.4: DO_DIGICAM_CONTROL for the photo).
-AUTOPILOTS = ("px4", "ardupilot", "ardupilot-4.3")
 
 
 def _missions(wps, geo, autopilot: str = "px4", hold_s: float = HOLD_S) -> list[tuple[int, list[tuple]]]:

@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the plan's)")
     p.add_argument("--min-altitude", type=float, default=0.0, help="least height above the ground [mesh units] "
                    "(default: the plan's with its ground, else 0)")
-    p.add_argument("--autopilot", default="px4", choices=("px4", "ardupilot", "ardupilot-4.3"),
+    p.add_argument("--autopilot", default="px4", choices=waypoints.AUTOPILOTS,
                    help="what flies a MAVLink or .plan mission (default: px4)")
     p.add_argument("--takeoff", default=None, help="x,y,z take-off point of a Litchi or WPML mission [mesh units] "
                    "(default: the plan's tour_start)")
